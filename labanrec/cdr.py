@@ -1,0 +1,445 @@
+"""A vectorised CDR codec for ``sensor_msgs/msg/JointState``.
+
+ROS 2 messages travel as CDR (XCDR1): a 4-byte encapsulation header (``00 01 00 00`` for
+little-endian), then the fields in order, each primitive aligned to its own size counted from
+the byte after the header. A string is a uint32 length that counts a terminating NUL, then
+the bytes and the NUL; a sequence is a uint32 element count, then the elements (float64
+elements aligned to 8). A JointState is::
+
+    int32 header.stamp.sec, uint32 header.stamp.nanosec, string header.frame_id,
+    string[] name, float64[] position, float64[] velocity, float64[] effort
+
+Within one recording every message has the same frame id, joint names and array widths, so
+every message has the same byte layout and only the stamp and the float64 data differ. The
+encoder therefore fills one constant template per batch and writes the stamps and arrays
+through strided numpy views; the decoder parses the first message carefully, then decodes
+all messages with the same layout with one ``numpy.frombuffer`` over the joined payloads and
+parses the rest one by one. The output is byte-identical to ``mcap_ros2``'s serializer.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from labanrec.errors import InputError, RecordingFormatError
+
+FloatArray = npt.NDArray[np.float64]
+Int64Array = npt.NDArray[np.int64]
+Payload = bytes | bytearray | memoryview
+
+TYPE_NAME = "sensor_msgs/msg/JointState"
+"""The ROS 2 type this module encodes."""
+
+NS_PER_S = 1_000_000_000
+_INT32_MAX = 2**31 - 1
+_MAX_TRAILING_BYTES = 7
+"""Bytes tolerated after the last field (some middlewares pad messages to 4 or 8 bytes)."""
+
+_HEADER_LE = b"\x00\x01\x00\x00"
+_FIELDS = ("position", "velocity", "effort")
+
+
+@dataclass(frozen=True, eq=False)
+class JointStateBatch:
+    """Decoded JointState messages, one row per message.
+
+    The arrays are read-only. A field that is absent from the messages (an empty sequence,
+    as for velocity or effort when a recorder leaves them out) has width 0.
+
+    Attributes:
+        stamps_ns: ``header.stamp`` of each message (N,), int64 nanoseconds.
+        names: Joint names, the same in every message.
+        position: Joint positions (N, J) or (N, 0), float64, radians (metres for prismatic
+            joints).
+        velocity: Joint velocities (N, J) or (N, 0), float64, rad/s (m/s).
+        effort: Joint efforts (N, J) or (N, 0), float64, N·m (N).
+        frame_id: ``header.frame_id``, the same in every message.
+    """
+
+    stamps_ns: Int64Array
+    names: tuple[str, ...]
+    position: FloatArray
+    velocity: FloatArray
+    effort: FloatArray
+    frame_id: str = ""
+
+    def __len__(self) -> int:
+        """Number of messages."""
+        return int(self.stamps_ns.shape[0])
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Byte layout shared by all messages with the same frame id, names and widths.
+
+    Attributes:
+        template: A whole message with this layout, CDR header included (its stamp and
+            float64 data bytes are not part of the layout).
+        data_offsets: Byte offset of the first float64 of position, velocity and effort
+            (meaningful only where the width is non-zero).
+        widths: Element counts of position, velocity and effort.
+    """
+
+    template: bytes
+    data_offsets: tuple[int, int, int]
+    widths: tuple[int, int, int]
+
+    def structure_spans(self) -> list[tuple[int, int]]:
+        """Byte ranges [start, stop) that do not hold the stamp or float64 data."""
+        data = [(4, 12)] + [
+            (off, off + 8 * width)
+            for off, width in zip(self.data_offsets, self.widths, strict=True)
+            if width
+        ]
+        spans = []
+        start = 0
+        for begin, end in data:
+            if begin > start:
+                spans.append((start, begin))
+            start = end
+        if start < len(self.template):
+            spans.append((start, len(self.template)))
+        return spans
+
+
+def _check_text(value: object, what: str) -> bytes:
+    if not isinstance(value, str):
+        raise InputError(f"{what} must be a string, got {type(value).__name__}")
+    if "\x00" in value:
+        raise InputError(f"{what} must not contain a NUL character: {value!r}")
+    return value.encode("utf-8")
+
+
+def _build_layout(frame_id: str, names: Sequence[str], widths: tuple[int, int, int]) -> _Layout:
+    buf = bytearray(_HEADER_LE)
+
+    def align(size: int) -> None:
+        buf.extend(bytes(-(len(buf) - 4) % size))
+
+    def put_uint32(value: int) -> None:
+        align(4)
+        buf.extend(struct.pack("<I", value))
+
+    def put_string(data: bytes) -> None:
+        put_uint32(len(data) + 1)
+        buf.extend(data)
+        buf.append(0)
+
+    buf.extend(bytes(8))  # stamp.sec, stamp.nanosec
+    put_string(_check_text(frame_id, "frame_id"))
+    put_uint32(len(names))
+    for k, name in enumerate(names):
+        put_string(_check_text(name, f"joint name {k}"))
+    offsets = []
+    for width in widths:
+        put_uint32(width)
+        if width:
+            align(8)
+        offsets.append(len(buf))
+        buf.extend(bytes(8 * width))
+    return _Layout(bytes(buf), (offsets[0], offsets[1], offsets[2]), widths)
+
+
+def _as_matrix(
+    values: npt.ArrayLike | None, n_messages: int, n_joints: int, what: str
+) -> FloatArray | None:
+    """``values`` as a float64 (N, J) array, or None for an absent (or width-0) field."""
+    if values is None:
+        return None
+    try:
+        array = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{what} is not a numeric array: {exc}") from None
+    if array.ndim == 2 and array.shape[0] == n_messages and array.shape[1] == 0:
+        return None
+    if array.shape != (n_messages, n_joints):
+        raise InputError(
+            f"{what} has shape {array.shape}, expected ({n_messages}, {n_joints}) "
+            "(messages, joints)"
+        )
+    return array
+
+
+def encode_joint_states(
+    stamps_ns: npt.ArrayLike,
+    names: Sequence[str],
+    position: npt.ArrayLike,
+    velocity: npt.ArrayLike | None = None,
+    effort: npt.ArrayLike | None = None,
+    frame_id: str = "",
+) -> list[bytes]:
+    """Serialise a batch of JointState messages to CDR (little-endian, with header).
+
+    Args:
+        stamps_ns: ``header.stamp`` of each message (N,), integer nanoseconds, in
+            [0, 2**31) seconds.
+        names: Joint names (J), the same for every message.
+        position: Joint positions (N, J), radians (metres for prismatic joints).
+        velocity: Joint velocities (N, J), rad/s, or None (or an (N, 0) array) for an empty
+            sequence.
+        effort: Joint efforts (N, J), N·m, or None (or an (N, 0) array) for an empty
+            sequence.
+        frame_id: ``header.frame_id`` of every message.
+
+    Returns:
+        N payloads, byte-identical to what ``mcap_ros2``'s serializer produces.
+
+    Raises:
+        InputError: The shapes do not agree, a stamp is out of range, or a name is not a
+            NUL-free string.
+    """
+    stamps = np.asarray(stamps_ns)
+    if stamps.ndim != 1:
+        raise InputError(f"stamps_ns must be one-dimensional, got shape {stamps.shape}")
+    if stamps.size and not np.issubdtype(stamps.dtype, np.integer):
+        raise InputError(f"stamps_ns must hold integer nanoseconds, got dtype {stamps.dtype}")
+    names = tuple(names)
+    n_messages, n_joints = int(stamps.shape[0]), len(names)
+    pos = _as_matrix(position, n_messages, n_joints, "position")
+    vel = _as_matrix(velocity, n_messages, n_joints, "velocity")
+    eff = _as_matrix(effort, n_messages, n_joints, "effort")
+    if pos is None and n_joints:
+        raise InputError("position must not be empty")
+    arrays = (pos, vel, eff)
+    widths = (
+        0 if pos is None else n_joints,
+        0 if vel is None else n_joints,
+        0 if eff is None else n_joints,
+    )
+    layout = _build_layout(frame_id, names, widths)
+    if n_messages == 0:
+        return []
+
+    stamps64 = stamps.astype(np.int64)
+    if stamps64.min() < 0 or stamps64.max() > _INT32_MAX * NS_PER_S + NS_PER_S - 1:
+        raise InputError("stamps_ns must lie in [0, 2**31) seconds")
+    sec, nanosec = np.divmod(stamps64, NS_PER_S)
+
+    length = len(layout.template)
+    out = np.empty((n_messages, length), dtype=np.uint8)
+    out[:] = np.frombuffer(layout.template, dtype=np.uint8)
+    out[:, 4:8].view("<i4")[:, 0] = sec
+    out[:, 8:12].view("<u4")[:, 0] = nanosec
+    for array, offset, width in zip(arrays, layout.data_offsets, widths, strict=True):
+        if array is not None and width:
+            out[:, offset : offset + 8 * width].view("<f8")[:] = array
+    data = out.tobytes()
+    return [data[start : start + length] for start in range(0, n_messages * length, length)]
+
+
+class _Parsed:
+    """One carefully parsed message."""
+
+    __slots__ = ("arrays", "frame_id", "layout", "names", "stamp_ns")
+
+    def __init__(
+        self,
+        stamp_ns: int,
+        frame_id: str,
+        names: tuple[str, ...],
+        arrays: tuple[FloatArray, FloatArray, FloatArray],
+        layout: _Layout,
+    ) -> None:
+        self.stamp_ns = stamp_ns
+        self.frame_id = frame_id
+        self.names = names
+        self.arrays = arrays
+        self.layout = layout
+
+
+class _Reader:
+    """Bounds-checked sequential reads from one CDR payload."""
+
+    def __init__(self, data: bytes, index: int) -> None:
+        self.data = data
+        self.index = index
+        self.pos = 4
+        if len(data) < 4:
+            raise self.error(f"payload is {len(data)} bytes, shorter than the CDR header")
+        if data[0] != 0 or data[1] not in (0, 1):
+            raise self.error(
+                f"unsupported CDR encapsulation 0x{data[0]:02x}{data[1]:02x} "
+                "(expected 0x0001, little-endian plain CDR)"
+            )
+        self.order = "<" if data[1] == 1 else ">"
+        self.u32 = struct.Struct(self.order + "I")
+        self.i32 = struct.Struct(self.order + "i")
+
+    def error(self, problem: str) -> RecordingFormatError:
+        return RecordingFormatError(f"JointState message {self.index}: {problem}")
+
+    def left(self) -> int:
+        return len(self.data) - self.pos
+
+    def align(self, size: int) -> None:
+        self.pos += -(self.pos - 4) % size
+
+    def need(self, size: int, what: str) -> None:
+        if size > self.left():
+            raise self.error(
+                f"truncated: {what} needs {size} bytes at offset {self.pos}, "
+                f"{max(self.left(), 0)} left"
+            )
+
+    def uint32(self, what: str) -> int:
+        self.align(4)
+        self.need(4, what)
+        (value,) = self.u32.unpack_from(self.data, self.pos)
+        self.pos += 4
+        return int(value)
+
+    def int32(self, what: str) -> int:
+        self.align(4)
+        self.need(4, what)
+        (value,) = self.i32.unpack_from(self.data, self.pos)
+        self.pos += 4
+        return int(value)
+
+    def string(self, what: str) -> str:
+        length = self.uint32(f"{what} length")
+        if length == 0:  # some serializers write an empty string without its NUL
+            return ""
+        self.need(length, f"{what} ({length} bytes)")
+        raw = self.data[self.pos : self.pos + length]
+        self.pos += length
+        if raw[-1] != 0:
+            raise self.error(f"{what} is not NUL-terminated")
+        try:
+            return raw[:-1].decode("utf-8")
+        except UnicodeDecodeError:
+            raise self.error(f"{what} is not valid UTF-8") from None
+
+    def float64s(self, what: str) -> FloatArray:
+        count = self.uint32(f"{what} count")
+        if count == 0:
+            return np.zeros(0, dtype=np.float64)
+        self.align(8)
+        self.need(8 * count, f"{what} ({count} float64)")
+        values = np.frombuffer(self.data, dtype=self.order + "f8", count=count, offset=self.pos)
+        self.pos += 8 * count
+        return values.astype(np.float64)
+
+
+def _parse_one(payload: bytes, index: int) -> _Parsed:
+    """Parse one JointState payload, checking every length against the bytes left."""
+    reader = _Reader(payload, index)
+    sec = reader.int32("header.stamp.sec")
+    nanosec = reader.uint32("header.stamp.nanosec")
+    frame_id = reader.string("header.frame_id")
+    count = reader.uint32("name count")
+    if 4 * count > reader.left():
+        raise reader.error(f"name count {count} exceeds the {reader.left()} bytes left")
+    names = tuple(reader.string(f"name[{k}]") for k in range(count))
+    offsets = []
+    arrays = []
+    for field in _FIELDS:
+        array = reader.float64s(field)
+        offsets.append(reader.pos - 8 * array.shape[0])
+        arrays.append(array)
+    trailing = reader.left()
+    if trailing > _MAX_TRAILING_BYTES:
+        raise reader.error(f"{trailing} unexpected bytes after the last field")
+    widths = (arrays[0].shape[0], arrays[1].shape[0], arrays[2].shape[0])
+    for field, width in zip(_FIELDS, widths, strict=True):
+        if width not in (0, len(names)):
+            raise reader.error(f"{len(names)} joint names but {width} {field} values")
+    layout = _Layout(payload, (offsets[0], offsets[1], offsets[2]), widths)
+    return _Parsed(
+        sec * NS_PER_S + nanosec, frame_id, names, (arrays[0], arrays[1], arrays[2]), layout
+    )
+
+
+def _read_only(array: npt.NDArray[np.generic]) -> None:
+    array.setflags(write=False)
+
+
+def decode_joint_states(payloads: Sequence[Payload]) -> JointStateBatch:
+    """Decode a batch of CDR JointState payloads.
+
+    Messages with the same length and the same non-data bytes (header, frame id, names,
+    counts, padding) as the first one are decoded together with one ``numpy.frombuffer``;
+    any other message is parsed on its own with every length bounds-checked.
+
+    Args:
+        payloads: One CDR payload (header included) per message.
+
+    Returns:
+        The messages as arrays, in input order.
+
+    Raises:
+        RecordingFormatError: A payload is truncated or malformed, or the joint names, the
+            frame id or the array widths change between messages.
+    """
+    items = [p if isinstance(p, bytes) else bytes(p) for p in payloads]
+    n_messages = len(items)
+    if n_messages == 0:
+        empty = np.zeros((0, 0), dtype=np.float64)
+        stamps = np.zeros(0, dtype=np.int64)
+        _read_only(empty)
+        _read_only(stamps)
+        return JointStateBatch(stamps, (), empty, empty, empty)
+
+    first = _parse_one(items[0], 0)
+    layout = first.layout
+    length = len(layout.template)
+    order = "<" if layout.template[1] == 1 else ">"
+
+    stamps = np.empty(n_messages, dtype=np.int64)
+    outputs = tuple(np.empty((n_messages, w), dtype=np.float64) for w in layout.widths)
+
+    lengths = np.fromiter(map(len, items), dtype=np.int64, count=n_messages)
+    same_length = lengths == length
+    if same_length.all():
+        rows = np.arange(n_messages)
+        joined = b"".join(items)
+    else:
+        rows = np.flatnonzero(same_length)
+        joined = b"".join([items[i] for i in rows])
+    block = np.frombuffer(joined, dtype=np.uint8).reshape(rows.shape[0], length)
+    template = np.frombuffer(layout.template, dtype=np.uint8)
+    matches = np.ones(rows.shape[0], dtype=bool)
+    for start, stop in layout.structure_spans():
+        matches &= (block[:, start:stop] == template[start:stop]).all(axis=1)
+
+    fast = block if matches.all() else block[matches]
+    fast_rows = rows[matches]
+    sec = fast[:, 4:8].view(order + "i4")[:, 0].astype(np.int64)
+    nanosec = fast[:, 8:12].view(order + "u4")[:, 0].astype(np.int64)
+    stamps[fast_rows] = sec * NS_PER_S + nanosec
+    for output, offset, width in zip(outputs, layout.data_offsets, layout.widths, strict=True):
+        if width:
+            output[fast_rows] = fast[:, offset : offset + 8 * width].view(order + "f8")
+
+    slow = np.ones(n_messages, dtype=bool)
+    slow[fast_rows] = False
+    for index in np.flatnonzero(slow).tolist():
+        parsed = _parse_one(items[index], index)
+        if parsed.names != first.names:
+            raise RecordingFormatError(
+                f"joint names change between messages (message 0 has {len(first.names)}, "
+                f"message {index} has {len(parsed.names)}: {', '.join(parsed.names)[:200]})"
+            )
+        if parsed.frame_id != first.frame_id:
+            raise RecordingFormatError(
+                f"header.frame_id changes between messages (message 0 has "
+                f"{first.frame_id!r}, message {index} has {parsed.frame_id!r})"
+            )
+        if parsed.layout.widths != layout.widths:
+            raise RecordingFormatError(
+                f"array widths (position, velocity, effort) change between messages "
+                f"(message 0 has {layout.widths}, message {index} has {parsed.layout.widths})"
+            )
+        stamps[index] = parsed.stamp_ns
+        for output, array in zip(outputs, parsed.arrays, strict=True):
+            output[index] = array
+
+    for result in (stamps, *outputs):
+        _read_only(result)
+    return JointStateBatch(
+        stamps, first.names, outputs[0], outputs[1], outputs[2], frame_id=first.frame_id
+    )

@@ -1,0 +1,170 @@
+"""The ``labanrec`` command line: a thin layer over the library.
+
+Exit codes: 0 success, 1 a failed check or a safety stop, 2 bad input or usage,
+130 interrupted by Ctrl-C (the output is finished with what was recorded).
+Errors are one line, ``labanrec: error: FILE: what is wrong``; ``--debug`` shows the
+traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+
+from labanrec.errors import LabanrecError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+EXIT_INTERRUPTED = 130
+
+
+class _State:
+    debug = False
+
+
+def _progress_printer(label: str, enabled: bool) -> Callable[[float, float], None] | None:
+    """A one-line progress bar on stderr (simulated seconds done / total)."""
+    if not enabled:
+        return None
+    width = 30
+
+    def show(done: float, total: float) -> None:
+        fraction = 0.0 if total <= 0 else min(done / total, 1.0)
+        filled = int(round(fraction * width))
+        bar = "#" * filled + "-" * (width - filled)
+        end = "\n" if fraction >= 1.0 else ""
+        click.echo(f"\r{label} [{bar}] {done:6.2f}/{total:.2f} s", err=True, nl=False)
+        if end:
+            click.echo("", err=True)
+
+    return show
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--debug", is_flag=True, help="Show tracebacks on errors.")
+@click.version_option(package_name="labanrec")
+def cli(debug: bool) -> None:
+    """Record, inspect and check expressive Laban-Shape trajectories of a Franka Panda."""
+    _State.debug = debug
+
+
+@cli.command()
+@click.argument("expression")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+              help="MCAP file to write (default: EXPRESSION.mcap).")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seeds the virtual teacher's variability.")
+@click.option("--rate", "rate_hz", type=int, default=1000, show_default=True,
+              help="/joint_states rate in Hz; must divide the 1000 Hz physics rate.")
+@click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+@click.option("--interactive", is_flag=True,
+              help="Teach by hand in MuJoCo's viewer (needs a display).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def record(
+    expression: str,
+    output: Path | None,
+    seed: int,
+    rate_hz: int,
+    force: bool,
+    interactive: bool,
+    quiet: bool,
+) -> None:
+    """Record a simulated kinesthetic teaching session of EXPRESSION.
+
+    EXPRESSION is one of happy, sad, angry, shy, spoke-like-hesitant, arc-like-hesitant,
+    or a TOML/YAML/JSON expression file.
+    """
+    from labanrec.expressions import get_expression
+    from labanrec.record import RecordConfig, RecordingInterrupted
+    from labanrec.record import record as run_record
+
+    chosen = get_expression(expression)
+    path = output if output is not None else Path(f"{chosen.name}.mcap")
+    config = RecordConfig(expression=chosen, output=path, seed=seed, rate_hz=rate_hz, force=force)
+    if interactive:
+        from labanrec.interactive import record_interactive
+
+        result = record_interactive(config)
+    else:
+        try:
+            result = run_record(
+                config, progress=_progress_printer(f"record {chosen.name}", not quiet)
+            )
+        except RecordingInterrupted as stop:
+            r = stop.result
+            click.echo("", err=True)
+            click.echo(
+                f"labanrec: interrupted: wrote {r.duration_s:.2f} of {r.planned_duration_s:.2f} s "
+                f"({r.messages} messages) to {r.path}",
+                err=True,
+            )
+            sys.exit(EXIT_INTERRUPTED)
+    click.echo(
+        f"wrote {result.path}: {result.duration_s:.2f} s, {result.messages} messages, "
+        f"{result.real_time_factor:.0f}x real time"
+    )
+
+
+@cli.command()
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
+def info(file: Path, topic: str) -> None:
+    """Summarise a recording: duration, channels, rates, joint ranges, expression."""
+    from labanrec.info import format_info, recording_info
+
+    click.echo(format_info(recording_info(file, topic)))
+
+
+@cli.command()
+@click.option("-o", "--output", "output_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("labanrec-demo"), show_default=True, help="Folder for the files.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--force", is_flag=True, help="Overwrite files already in the folder.")
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+def demo(output_dir: Path, seed: int, force: bool, quiet: bool) -> None:
+    """The main job on the embedded default: record all six expressions into a folder."""
+    from labanrec.demo import format_demo, run_demo
+
+    rows = run_demo(output_dir, seed=seed, force=force, progress=not quiet)
+    click.echo(format_demo(rows))
+    if any(row.report.violations for row in rows):
+        sys.exit(1)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code (callable from tests)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args
+    try:
+        cli.main(args=args, prog_name="labanrec", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("labanrec: interrupted", err=True)
+        return EXIT_INTERRUPTED
+    except click.ClickException as exc:
+        exc.show()
+        return 2
+    except LabanrecError as exc:
+        if debug:
+            traceback.print_exc()
+        click.echo(f"labanrec: error: {exc}", err=True)
+        return exc.exit_code
+    except SystemExit as exc:
+        return int(exc.code) if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except KeyboardInterrupt:
+        click.echo("labanrec: interrupted", err=True)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # a bug, not bad input: still one line unless --debug
+        if debug:
+            traceback.print_exc()
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        click.echo(
+            f"labanrec: internal error: {type(exc).__name__}: {detail} (run with --debug)",
+            err=True,
+        )
+        return 3
+    return 0

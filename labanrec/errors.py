@@ -1,0 +1,75 @@
+"""One exception root for labanrec, with small subclasses.
+
+Every error that a user can cause (a bad file, a bad option, an unknown name)
+is a :class:`LabanrecError`. The CLI turns it into a one-line message and an exit
+code: :class:`InputError` and its subclasses exit 2, :class:`CheckFailed` exits 1.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class LabanrecError(Exception):
+    """Root of all labanrec errors."""
+
+    exit_code: int = 2
+
+    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
+        self.path = None if path is None else str(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}" if self.path else message)
+
+
+class InputError(LabanrecError):
+    """Unusable input: a missing, broken or wrong file, or a bad option value."""
+
+
+class ExpressionError(InputError):
+    """An expression definition is unknown or malformed.
+
+    Attributes:
+        field: The offending field (dotted path), if any.
+    """
+
+    def __init__(
+        self, message: str, *, field: str | None = None, path: str | Path | None = None
+    ) -> None:
+        self.field = field
+        super().__init__(f"{field}: {message}" if field else message, path=path)
+
+
+class UnknownExpressionError(ExpressionError):
+    """The expression name is not one of the known ones.
+
+    Attributes:
+        name: The name asked for.
+        choices: The valid names.
+    """
+
+    def __init__(self, name: str, choices: tuple[str, ...]) -> None:
+        self.name = name
+        self.choices = choices
+        super().__init__(f"unknown expression {name!r}; choose one of: {', '.join(choices)}")
+
+
+class OutputExistsError(InputError):
+    """The output file exists and --force was not given."""
+
+
+class RecordingFormatError(InputError):
+    """A recording file is not readable or does not follow the documented layout."""
+
+
+class PlanningError(LabanrecError):
+    """A motion could not be planned (for instance inverse kinematics failed)."""
+
+
+class DisplayError(InputError):
+    """An interactive viewer was asked for but no display is available."""
+
+
+class CheckFailed(LabanrecError):
+    """A check ran and failed (exit code 1)."""
+
+    exit_code = 1
