@@ -77,12 +77,18 @@ def record(
     """Record a simulated kinesthetic teaching session of EXPRESSION.
 
     EXPRESSION is one of happy, sad, angry, shy, spoke-like-hesitant, arc-like-hesitant,
-    or a TOML/YAML/JSON expression file.
+    or a TOML/YAML/JSON expression file; ``all`` records the six into the folder given
+    by -o (default recordings/).
     """
     from labanrec.expressions import get_expression
     from labanrec.record import RecordConfig, RecordingInterrupted
     from labanrec.record import record as run_record
 
+    if expression == "all":
+        if interactive:
+            raise click.UsageError("--interactive records one expression, not all")
+        _record_all(output or Path("recordings"), seed, rate_hz, force, quiet)
+        return
     chosen = get_expression(expression)
     path = output if output is not None else Path(f"{chosen.name}.mcap")
     config = RecordConfig(expression=chosen, output=path, seed=seed, rate_hz=rate_hz, force=force)
@@ -108,6 +114,17 @@ def record(
         f"wrote {result.path}: {result.duration_s:.2f} s, {result.messages} messages, "
         f"{result.real_time_factor:.0f}x real time"
     )
+
+
+def _record_all(folder: Path, seed: int, rate_hz: int, force: bool, quiet: bool) -> None:
+    """Record the six expressions into ``folder`` (the shipped recordings/)."""
+    from labanrec.demo import record_all
+
+    for result in record_all(folder, seed=seed, rate_hz=rate_hz, force=force, progress=not quiet):
+        click.echo(
+            f"wrote {result.path}: {result.duration_s:.2f} s, {result.messages} messages, "
+            f"{result.real_time_factor:.0f}x real time"
+        )
 
 
 @cli.command()

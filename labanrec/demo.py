@@ -27,10 +27,15 @@ class DemoRow:
     report: TeachingReport
 
 
-def run_demo(
-    output_dir: Path, *, seed: int = 0, force: bool = False, progress: bool = True
-) -> list[DemoRow]:
-    """Record and check the six expressions into ``output_dir``.
+def record_all(
+    output_dir: Path,
+    *,
+    seed: int = 0,
+    rate_hz: int = 1000,
+    force: bool = False,
+    progress: bool = True,
+) -> list[RecordResult]:
+    """Record the six expressions into ``output_dir`` (``labanrec record all``).
 
     Raises:
         OutputExistsError: a file exists and ``force`` is False (checked before any work).
@@ -45,14 +50,29 @@ def run_demo(
                 raise OutputExistsError(
                     "exists (use --force to overwrite, or -o for another folder)", path=path
                 )
+    configs = [
+        RecordConfig(e, targets[name], seed=seed, rate_hz=rate_hz, force=force)
+        for name, e in BUILTIN_EXPRESSIONS.items()
+    ]
     output_dir.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for name, expression in BUILTIN_EXPRESSIONS.items():
-        config = RecordConfig(expression, targets[name], seed=seed, force=force)
+    results = []
+    for config in configs:
         if progress:
-            click.echo(f"recording {name} ...", err=True)
-        result = record(config)
-        rows.append(DemoRow(name, result, check_recording(result.path)))
+            click.echo(f"recording {config.expression.name} ...", err=True)
+        results.append(record(config))
+    return results
+
+
+def run_demo(
+    output_dir: Path, *, seed: int = 0, force: bool = False, progress: bool = True
+) -> list[DemoRow]:
+    """Record and check the six expressions into ``output_dir``.
+
+    Raises:
+        OutputExistsError: a file exists and ``force`` is False (checked before any work).
+    """
+    results = record_all(output_dir, seed=seed, force=force, progress=progress)
+    rows = [DemoRow(r.path.stem, r, check_recording(r.path)) for r in results]
     return rows
 
 

@@ -8,7 +8,7 @@ chosen so that each Shape Form is comfortable for the arm:
 ============================  =====  =====  =====  ===================================
 expression                    A      B      C      why
 ============================  =====  =====  =====  ===================================
-happy (Wall-like)             0.82   0.84   0.82   highest: the arm stretches upwards
+happy (Wall-like)             0.76   0.78   0.76   highest: the arm stretches upwards
 sad (Ball-like)               0.06   0.06   0.06   low and near: the arm curls in
 angry (Pin-like)              0.64   0.66   0.64   far out and forward
 shy, both hesitant (Screw)    0.36   0.40   0.36   leaning forward, tool facing down
@@ -188,7 +188,7 @@ BUILTIN_EXPRESSIONS: dict[str, Expression] = {
     e.name: e
     for e in (
         _builtin(
-            "happy", "Happy", (U, Flow.FREE, Space.INDIRECT), ShapeForm.WALL, (0.82, 0.84, 0.82),
+            "happy", "Happy", (U, Flow.FREE, Space.INDIRECT), ShapeForm.WALL, (0.76, 0.78, 0.76),
             "Wall-like: arm stretched upwards, end effector at 45 degrees (stability, strength)",
         ),
         _builtin(

@@ -131,8 +131,6 @@ class TeachingSession:
         mocap = data.mocap_pos[ids.hand_mocap]
         ee = data.site_xpos[ids.ee_site]
         decimation = controller.decimation
-        k_hand = float(model.tendon_stiffness[ids.hand_tendon])
-        d_hand = float(model.tendon_damping[ids.hand_tendon])
         if not contiguous:
             raise RuntimeError("labanrec expects the Panda joints first in qpos")
         q_ref = controller.q_ref_rad
@@ -162,23 +160,49 @@ class TeachingSession:
                 refs[i] = q_ref
                 ee_log[i] = ee
                 tendon[i] = ten_length[tendon_id], ten_velocity[tendon_id]
-            effort = act.copy()
-            effort[:, :7] += controller.impedance_torque(q[:, :7], dq[:, :7], refs)
-            effort[:, 7:] += self.gains.finger_stiffness_n_m * (
-                robot.FINGER_OPENING_M - q[:, 7:]
-            ) - self.gains.finger_damping_ns_m * dq[:, 7:]
-            hand = np.asarray(hand_plan[start : start + n])
-            offset = hand - ee_log
-            dist = np.linalg.norm(offset, axis=1, keepdims=True)
-            direction = np.divide(offset, dist, out=np.zeros_like(offset), where=dist > 1e-9)
-            magnitude = k_hand * tendon[:, :1] + d_hand * tendon[:, 1:]
-            yield SimBlock(
-                time_s=(start + 1 + np.arange(n)) * self.dt_s,
-                q_rad=q,
-                dq_rad_s=dq,
-                effort=effort,
-                q_ref_rad=refs,
-                hand_m=hand,
-                hand_force_n=direction * magnitude,
-                ee_m=ee_log,
-            )
+            yield self.assemble_block(
+                (start + 1 + np.arange(n)) * self.dt_s,
+                q, dq, act, refs, np.asarray(hand_plan[start : start + n]), ee_log, tendon,
+            )  # fmt: skip
+
+    def assemble_block(
+        self,
+        time_s: FloatArray,
+        q: FloatArray,
+        dq: FloatArray,
+        actuator_force: FloatArray,
+        q_ref: FloatArray,
+        hand_m: FloatArray,
+        ee_m: FloatArray,
+        tendon: FloatArray,
+        hand_force_n: FloatArray | None = None,
+    ) -> SimBlock:
+        """Turn logged step rows into a :class:`SimBlock` (shared with interactive mode).
+
+        The joint effort is the actuator force (gravity compensation) plus the teach
+        controller's impedance torque; the hand force is the spring tendon's tension
+        ``k L + d dL/dt`` along the line from the end effector to the hand, unless
+        ``hand_force_n`` gives it (the mouse's force in interactive mode).
+        """
+        effort = actuator_force.copy()
+        effort[:, :7] += self.controller.impedance_torque(q[:, :7], dq[:, :7], q_ref)
+        effort[:, 7:] += self.gains.finger_stiffness_n_m * (
+            robot.FINGER_OPENING_M - q[:, 7:]
+        ) - self.gains.finger_damping_ns_m * dq[:, 7:]
+        k_hand = float(self.model.tendon_stiffness[self.ids.hand_tendon])
+        d_hand = float(self.model.tendon_damping[self.ids.hand_tendon])
+        offset = hand_m - ee_m
+        dist = np.linalg.norm(offset, axis=1, keepdims=True)
+        direction = np.divide(offset, dist, out=np.zeros_like(offset), where=dist > 1e-9)
+        magnitude = k_hand * tendon[:, :1] + d_hand * tendon[:, 1:]
+        force = direction * magnitude if hand_force_n is None else hand_force_n
+        return SimBlock(
+            time_s=time_s,
+            q_rad=q,
+            dq_rad_s=dq,
+            effort=effort,
+            q_ref_rad=q_ref,
+            hand_m=hand_m,
+            hand_force_n=force,
+            ee_m=ee_m,
+        )

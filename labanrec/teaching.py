@@ -17,11 +17,12 @@ How each setting shapes the hand's motion (numbers in :data:`TEACHING_TABLE`):
   minimum-jerk stroke); Free movements pass ``free_via_points`` intermediate via points
   without stopping (a chain of quintic strokes, slowing to ``via_speed_ratio`` of the
   stroke's mean speed at each via point, so each via point is a speed minimum).
-- Retreating (Hesitant): ``retreats_per_movement`` times per movement the hand backs
-  off by ``retreat_depth_m`` in ``retreat_back_s`` (sudden), then resumes over
-  ``retreat_resume_s``, inside the overall Sustained stroke. Spoke-like retreats go
-  straight back along the path; Arc-like retreats leave it along a half circle that
-  rises above the path (an arc in the vertical plane).
+- Retreating (Hesitant): ``retreats_per_movement`` times per movement the forward
+  stroke halts smoothly (in ``retreat_ramp_s``), the hand backs off by
+  ``retreat_depth_m`` in ``retreat_back_s`` (sudden), recovers over
+  ``retreat_resume_s`` and the stroke goes on, inside the overall Sustained motion. Spoke-like retreats go
+  straight back along the path; Arc-like retreats leave it along an arc (height
+  ``arc_height_ratio`` of the depth) that rises above the path, in the vertical plane.
 - Waypoints: the hand rests ``rest_s`` at each waypoint (the teacher's pause).
 
 A seeded, smooth tremor of ``tremor_m`` (a person's hand is never still) and a jitter
@@ -62,6 +63,8 @@ class TeachingTable:
         retreat_depth_m: How far the hand backs off.
         retreat_back_s: Duration of the backing-off (sudden).
         retreat_resume_s: Duration of the recovery.
+        retreat_ramp_s: How long the forward motion takes to halt before a retreat.
+        arc_height_ratio: Height of an Arc-like retreat's arc / retreat depth.
         retreat_at: Movement phases (0..1) at which the retreats start.
         tremor_m: Amplitude of the hand's smooth tremor.
         tremor_hz: Corner frequency of the tremor.
@@ -69,7 +72,7 @@ class TeachingTable:
     """
 
     sustained_speed_m_s: float = 0.09
-    sudden_speed_m_s: float = 0.40
+    sudden_speed_m_s: float = 0.32
     min_sustained_s: float = 2.6
     min_sudden_s: float = 0.65
     rest_s: float = 0.7
@@ -79,9 +82,11 @@ class TeachingTable:
     free_via_points: int = 2
     via_speed_ratio: float = 0.35
     retreats_per_movement: int = 2
-    retreat_depth_m: float = 0.09
-    retreat_back_s: float = 0.32
-    retreat_resume_s: float = 0.9
+    retreat_depth_m: float = 0.08
+    retreat_back_s: float = 0.40
+    retreat_resume_s: float = 1.1
+    retreat_ramp_s: float = 0.25
+    arc_height_ratio: float = 0.4
     retreat_at: tuple[float, ...] = field(default=(0.22, 0.58))
     tremor_m: float = 0.0015
     tremor_hz: float = 1.5
@@ -250,28 +255,39 @@ def plan_hand(
 
         fine = np.linspace(0.0, 1.0, 512)
         length_m = float(np.sum(np.linalg.norm(np.diff(path(fine), axis=0), axis=1)))
-        duration = max(length_m / speed, min_duration)
-        duration *= 1.0 + table.duration_jitter * float(rng.uniform(-1.0, 1.0))
+        base_s = max(length_m / speed, min_duration)
+        base_s *= 1.0 + table.duration_jitter * float(rng.uniform(-1.0, 1.0))
+        phases = table.retreat_at[: table.retreats_per_movement] if expression.is_hesitant else ()
+        pause_s = table.retreat_back_s + table.retreat_resume_s
+        ramp_s = table.retreat_ramp_s
+        duration = base_s + len(phases) * (pause_s + ramp_s)
         n = max(int(round(duration / dt_s)), 2)
-        tau = np.arange(1, n + 1) / n
-        s = _progress(tau, strokes, table.via_speed_ratio)
+        time_rel = np.arange(1, n + 1) * dt_s
         label = f"{LINE_ORDER[m]}->{LINE_ORDER[m + 1]}"
+        # The stroke's own clock: it runs at rate 1, except that it slows smoothly to a
+        # halt for each hesitation, during which the hand backs off and recovers.
+        halted = np.zeros(n)
+        h = np.zeros(n)
+        for k, phase in enumerate(phases):
+            ramp_start = phase * base_s + k * (pause_s + ramp_s)
+            back_start = ramp_start + ramp_s
+            resume_end = back_start + pause_s
+            halted += _min_jerk((time_rel - ramp_start) / ramp_s)
+            halted -= _min_jerk((time_rel - resume_end) / ramp_s)
+            h += _min_jerk((time_rel - back_start) / table.retreat_back_s)
+            h -= _min_jerk((time_rel - back_start - table.retreat_back_s) / table.retreat_resume_s)
+            events.append(
+                PlanEvent("retreat", label, t_s + back_start,
+                          t_s + back_start + table.retreat_back_s)
+            )  # fmt: skip
+        tau = np.clip(np.cumsum(1.0 - halted) * dt_s / base_s, 0.0, 1.0)
+        tau[-1] = 1.0
+        s = _progress(tau, strokes, table.via_speed_ratio) - h * (table.retreat_depth_m / length_m)
         offset = np.zeros((n, 3))
-        if expression.is_hesitant:
-            h = np.zeros(n)
-            time_rel = tau * n * dt_s
-            for phase in table.retreat_at[: table.retreats_per_movement]:
-                start = phase * n * dt_s
-                rise = _min_jerk((time_rel - start) / table.retreat_back_s)
-                fall = _min_jerk((time_rel - start - table.retreat_back_s) / table.retreat_resume_s)
-                h += rise - fall
-                events.append(
-                    PlanEvent("retreat", label, t_s + start, t_s + start + table.retreat_back_s)
-                )
-            s = s - h * (table.retreat_depth_m / length_m)
-            if shape.directional is Directional.ARC:
-                rise_dir = _rise_direction(p0, p1)
-                offset = (0.5 * table.retreat_depth_m * np.sin(np.pi * h))[:, None] * rise_dir
+        if shape.directional is Directional.ARC:
+            rise_dir = _rise_direction(p0, p1)
+            height = table.arc_height_ratio * table.retreat_depth_m
+            offset = (height * np.sin(np.pi * h))[:, None] * rise_dir
         pieces.append(path(s) + offset)
         events.append(PlanEvent("movement", label, t_s, t_s + n * dt_s))
         for k in range(1, strokes):

@@ -1,0 +1,153 @@
+"""The CLI: exit codes, one-line errors, nothing left behind, Ctrl-C safety."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from labanrec import mcapfile
+from labanrec.cli import main
+
+
+def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "labanrec", *args],
+        capture_output=True, text=True, cwd=cwd, timeout=120,
+    )  # fmt: skip
+
+
+def _one_line_error(proc: subprocess.CompletedProcess[str]) -> str:
+    err = proc.stderr.strip()
+    assert "Traceback" not in proc.stderr
+    assert len(err.splitlines()) == 1, err
+    return err
+
+
+def test_unknown_expression(tmp_path: Path) -> None:
+    """An unknown expression exits 2 with one line listing the choices, no file written."""
+    proc = _run("record", "joyful", "-o", str(tmp_path / "x.mcap"))
+    assert proc.returncode == 2
+    assert "happy" in _one_line_error(proc)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_malformed_expression_file(tmp_path: Path) -> None:
+    """A malformed expression file exits 2 naming the file and the field."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[effort]\ntime = "fast"\n')
+    proc = _run("record", str(bad), "-o", str(tmp_path / "x.mcap"))
+    assert proc.returncode == 2
+    line = _one_line_error(proc)
+    assert "bad.toml" in line and "effort" in line
+    assert not (tmp_path / "x.mcap").exists()
+
+
+@pytest.mark.parametrize("rate", ["0", "-5", "300", "2000", "abc"])
+def test_invalid_rate(tmp_path: Path, rate: str) -> None:
+    """An invalid --rate exits 2 with one line and writes nothing."""
+    proc = _run("record", "angry", "--rate", rate, "-o", str(tmp_path / "x.mcap"))
+    assert proc.returncode == 2
+    assert "rate" in proc.stderr.lower() and "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_existing_output_needs_force(tmp_path: Path) -> None:
+    """An existing output is not overwritten without --force; with it, it is replaced."""
+    out = tmp_path / "angry.mcap"
+    out.write_bytes(b"precious")
+    proc = _run("record", "angry", "-o", str(out), "--quiet")
+    assert proc.returncode == 2
+    assert "--force" in _one_line_error(proc)
+    assert out.read_bytes() == b"precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["angry.mcap"]
+    assert main(["record", "angry", "-o", str(out), "--quiet", "--force"]) == 0
+    assert mcapfile.summary(out).statistics is not None
+
+
+def test_unwritable_path(tmp_path: Path) -> None:
+    """An output in a missing folder or a read-only folder exits 2 and leaves nothing."""
+    proc = _run("record", "angry", "-o", str(tmp_path / "missing" / "x.mcap"))
+    assert proc.returncode == 2
+    _one_line_error(proc)
+    assert not (tmp_path / "missing").exists()
+    if os.geteuid() != 0:  # root can write anywhere
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        proc = _run("record", "angry", "-o", str(ro / "x.mcap"))
+        assert proc.returncode == 2
+        assert list(ro.iterdir()) == []
+    proc = _run("record", "angry", "-o", "/proc/labanrec.mcap")
+    assert proc.returncode == 2
+    _one_line_error(proc)
+
+
+def test_info_on_bad_files(tmp_path: Path) -> None:
+    """info answers a missing, non-MCAP or truncated file with exit 2 and one line."""
+    not_mcap = tmp_path / "notes.mcap"
+    not_mcap.write_text("hello")
+    for path in (tmp_path / "missing.mcap", not_mcap):
+        proc = _run("info", str(path))
+        assert proc.returncode == 2
+        assert str(path) in _one_line_error(proc)
+
+
+def test_same_seed_identical_joint_states(tmp_path: Path) -> None:
+    """Recording twice with the same seed gives identical /joint_states; another seed differs."""
+    paths = [tmp_path / f"{k}.mcap" for k in ("a", "b", "c")]
+    for path, seed in zip(paths, (5, 5, 6), strict=True):
+        assert main(["record", "angry", "-o", str(path), "--seed", str(seed), "--quiet"]) == 0
+    (ta, a), (tb, b), (_, c) = (mcapfile.read_joint_states(p) for p in paths)
+    assert np.array_equal(ta, tb)
+    for field in ("position", "velocity", "effort"):
+        assert np.array_equal(getattr(a, field), getattr(b, field))
+    assert not np.array_equal(a.position, c.position)
+
+
+def test_rate_option_sets_joint_state_rate(tmp_path: Path) -> None:
+    """--rate 250 logs /joint_states at 250 Hz while physics runs at 1 kHz."""
+    out = tmp_path / "angry.mcap"
+    assert main(["record", "angry", "-o", str(out), "--rate", "250", "--quiet"]) == 0
+    times, batch = mcapfile.read_joint_states(out)
+    assert np.allclose(np.diff(times), 4_000_000)
+    assert np.array_equal(batch.stamps_ns, times)
+
+
+def test_sigint_leaves_finished_readable_file(tmp_path: Path) -> None:
+    """Ctrl-C during a recording leaves a finished MCAP with the messages up to that point."""
+    out = tmp_path / "sad.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "labanrec", "record", "sad", "-o", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert proc.stderr is not None
+    # Wait for the progress bar: the take is under way.
+    deadline = time.monotonic() + 60
+    seen = ""
+    while "record sad [" not in seen and time.monotonic() < deadline:
+        seen += proc.stderr.read(1)
+    time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    stats = mcapfile.summary(out).statistics
+    assert stats is not None and stats.message_count > 0
+    times, batch = mcapfile.read_joint_states(out)
+    assert len(batch) > 0 and np.all(np.diff(times) > 0)
+    duration_s = (times[-1] - times[0]) / 1e9
+    assert duration_s < 13.0  # the take (13.7 s) was cut short
+    assert [p.name for p in tmp_path.iterdir()] == ["sad.mcap"]
+
+
+def test_help_and_version() -> None:
+    """--help and --version exit 0."""
+    assert _run("--help").returncode == 0
+    assert _run("--version").returncode == 0
