@@ -11,14 +11,14 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from labanrec.errors import LabanrecError  # noqa: E402
-from labanrec.expressions import (  # noqa: E402
+from labanrec.errors import LabanrecError
+from labanrec.expressions import (
     BUILTIN_EXPRESSIONS,
     Expression,
     get_expression,
     load_expression_file,
 )
-from labanrec.record import RecordConfig, RecordResult, record  # noqa: E402
+from labanrec.record import RecordConfig, RecordResult, record
 
 __all__ = [
     "BUILTIN_EXPRESSIONS",

@@ -50,7 +50,9 @@ class TeachingReport:
 
     @property
     def in_order(self) -> bool:
-        return all(b > a for a, b in zip(self.waypoint_times_s, self.waypoint_times_s[1:]))
+        return all(
+            b > a for a, b in zip(self.waypoint_times_s, self.waypoint_times_s[1:], strict=False)
+        )
 
     @property
     def violations(self) -> list[str]:
@@ -100,10 +102,7 @@ def check_recording(path: str | Path) -> TeachingReport:
     margin = float(
         np.min(np.minimum(q - robot.PANDA_LIMITS.q_min_rad, robot.PANDA_LIMITS.q_max_rad - q))
     )
-    if batch.velocity.shape[1]:
-        dq = batch.velocity[:, index]
-    else:
-        dq = np.gradient(q, t_s, axis=0)
+    dq = batch.velocity[:, index] if batch.velocity.shape[1] else np.gradient(q, t_s, axis=0)
     velocity_ratio = float(np.max(np.abs(dq) / robot.PANDA_LIMITS.dq_max_rad_s))
     speed = np.linalg.norm(np.diff(ee, axis=0), axis=1) / np.maximum(np.diff(t_s), 1e-9)
     return TeachingReport(

@@ -55,15 +55,31 @@ def cli(debug: bool) -> None:
 
 @cli.command()
 @click.argument("expression")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
-              help="MCAP file to write (default: EXPRESSION.mcap).")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seeds the virtual teacher's variability.")
-@click.option("--rate", "rate_hz", type=int, default=1000, show_default=True,
-              help="/joint_states rate in Hz; must divide the 1000 Hz physics rate.")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="MCAP file to write (default: EXPRESSION.mcap).",
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Seeds the virtual teacher's variability.",
+)
+@click.option(
+    "--rate",
+    "rate_hz",
+    type=int,
+    default=1000,
+    show_default=True,
+    help="/joint_states rate in Hz; must divide the 1000 Hz physics rate.",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
-@click.option("--interactive", is_flag=True,
-              help="Teach by hand in MuJoCo's viewer (needs a display).")
+@click.option(
+    "--interactive", is_flag=True, help="Teach by hand in MuJoCo's viewer (needs a display)."
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def record(
     expression: str,
@@ -138,8 +154,15 @@ def info(file: Path, topic: str) -> None:
 
 
 @cli.command()
-@click.option("-o", "--output", "output_dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("labanrec-demo"), show_default=True, help="Folder for the files.")
+@click.option(
+    "-o",
+    "--output",
+    "output_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("labanrec-demo"),
+    show_default=True,
+    help="Folder for the files.",
+)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--force", is_flag=True, help="Overwrite files already in the folder.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")

@@ -292,7 +292,9 @@ def expression_from_dict(data: Mapping[str, Any]) -> Expression:
             raise ExpressionError("missing (line parameter u in [0, 1])", field=f"waypoints.{line}")
         u = waypoint_data[line]
         if isinstance(u, bool) or not isinstance(u, int | float):
-            raise ExpressionError(f"must be a number in [0, 1] (got {u!r})", field=f"waypoints.{line}")
+            raise ExpressionError(
+                f"must be a number in [0, 1] (got {u!r})", field=f"waypoints.{line}"
+            )
         params.append(float(u))
     for key in waypoint_data:
         if key not in ("A", "B", "C"):
@@ -324,7 +326,9 @@ def load_expression_file(path: str | Path) -> Expression:
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ExpressionError(f"cannot read: {getattr(exc, 'strerror', None) or exc}", path=path) from None
+        raise ExpressionError(
+            f"cannot read: {getattr(exc, 'strerror', None) or exc}", path=path
+        ) from None
     try:
         if suffix == ".toml":
             data: Any = tomllib.loads(text)
@@ -335,7 +339,9 @@ def load_expression_file(path: str | Path) -> Expression:
         elif suffix == ".json":
             data = json.loads(text)
         else:
-            raise ExpressionError("expression files must end in .toml, .yaml, .yml or .json", path=path)
+            raise ExpressionError(
+                "expression files must end in .toml, .yaml, .yml or .json", path=path
+            )
     except ExpressionError:
         raise
     except Exception as exc:  # each parser has its own error types

@@ -102,7 +102,9 @@ def recording_info(path: str | Path, topic: str = "/joint_states") -> RecordingI
                         name=name,
                         min=float(np.min(column)),
                         max=float(np.max(column)),
-                        max_abs_velocity=float(np.max(np.abs(vel[:, j]))) if vel is not None else 0.0,
+                        max_abs_velocity=float(np.max(np.abs(vel[:, j])))
+                        if vel is not None
+                        else 0.0,
                     )
                 )
     metadata = mcapfile.read_metadata(path)
@@ -137,13 +139,9 @@ def format_info(info: RecordingInfo) -> str:
         shape = e.get("shape", {})
         assert isinstance(effort, dict) and isinstance(shape, dict)
         lines.append(f"Expression:        {e.get('title', e.get('name'))}")
+        lines.append("  Effort:          " + ", ".join(f"{k} {v}" for k, v in effort.items()))
         lines.append(
-            "  Effort:          "
-            + ", ".join(f"{k} {v}" for k, v in effort.items())
-        )
-        lines.append(
-            "  Shape:           "
-            + ", ".join(f"{k} {v}" for k, v in shape.items() if v is not None)
+            "  Shape:           " + ", ".join(f"{k} {v}" for k, v in shape.items() if v is not None)
         )
     lines.append(f"Metadata:          {', '.join(info.metadata_names) or '(none)'}")
     lines.append("Topic information:")

@@ -22,7 +22,6 @@ import os
 import sys
 import time
 
-import mujoco
 import numpy as np
 
 from labanrec import robot
@@ -179,7 +178,9 @@ def _write_take(
     blocks = _BlockWriter(writer, config.rate_hz, session.dt_s)
     with writer:
         meta = session_metadata(session, config)
-        meta["time_base"] = f"simulated time from the start of the interactive take (t0 {t_take0:.3f} s)"
+        meta["time_base"] = (
+            f"simulated time from the start of the interactive take (t0 {t_take0:.3f} s)"
+        )
         writer.add_metadata(SESSION_METADATA, meta)
         blocks.static(q[0])
         blocks.waypoints(np.asarray(session.plan.waypoints_m))

@@ -17,6 +17,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 
 from labanrec import robot
 from labanrec.workspace import LINES
@@ -89,7 +90,7 @@ def _srdf_disabled_pairs() -> list[tuple[str, str]]:
     return [(e.attrib["link1"], e.attrib["link2"]) for e in root.iter("disable_collisions")]
 
 
-def build_spec(waypoints_m: Sequence[Sequence[float]] = ()) -> mujoco.MjSpec:
+def build_spec(waypoints_m: Sequence[Sequence[float]] | npt.ArrayLike = ()) -> mujoco.MjSpec:
     """The scene as an MjSpec (not compiled), with optional waypoint markers.
 
     Args:
@@ -170,7 +171,7 @@ def build_spec(waypoints_m: Sequence[Sequence[float]] = ()) -> mujoco.MjSpec:
         geom.rgba = list(line.rgba)
         geom.contype = 0
         geom.conaffinity = 0
-    for k, point in enumerate(waypoints_m):
+    for k, point in enumerate(np.asarray(waypoints_m, dtype=np.float64).reshape(-1, 3)):
         marker = world.add_geom()
         marker.name = f"waypoint_{k}"
         marker.type = mujoco.mjtGeom.mjGEOM_SPHERE
@@ -229,11 +230,15 @@ def scene_ids(model: mujoco.MjModel) -> SceneIds:
         ee_site=int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, EE_SITE)),
         hand_mocap=int(model.body_mocapid[hand_body]),
         hand_tendon=int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, HAND_TENDON)),
-        robot_geoms=tuple(g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in robot_bodies),
+        robot_geoms=tuple(
+            g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in robot_bodies
+        ),
     )
 
 
-def build_model(waypoints_m: Sequence[Sequence[float]] = ()) -> tuple[mujoco.MjModel, SceneIds]:
+def build_model(
+    waypoints_m: Sequence[Sequence[float]] | npt.ArrayLike = (),
+) -> tuple[mujoco.MjModel, SceneIds]:
     """Compile the scene and look up its indices."""
     model = build_spec(waypoints_m).compile()
     return model, scene_ids(model)

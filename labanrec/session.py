@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -25,7 +26,7 @@ from labanrec.shape_forms import form_posture, require_form_ik
 from labanrec.teach_controller import DEFAULT_GAINS, ImpedanceGains, TeachController
 from labanrec.teaching import TEACHING_TABLE, HandPlan, TeachingTable, plan_hand
 
-FloatArray = npt.NDArray[np.float64]
+FloatArray = npt.NDArray[np.floating[Any]]
 
 SETTLE_S = 0.3
 """Unlogged settling time at the start pose, so the take starts at rest."""
@@ -133,7 +134,7 @@ class TeachingSession:
         decimation = controller.decimation
         if not contiguous:
             raise RuntimeError("labanrec expects the Panda joints first in qpos")
-        q_ref = controller.q_ref_rad
+        q_ref: FloatArray = controller.q_ref_rad
         # Views into MjData, bound once: the per-step Python work is a few row copies.
         qpos, qvel, qfrc = data.qpos[:nq], data.qvel[:nq], data.qfrc_actuator[:nq]
         ten_length, ten_velocity = data.ten_length, data.ten_velocity
@@ -186,9 +187,10 @@ class TeachingSession:
         """
         effort = actuator_force.copy()
         effort[:, :7] += self.controller.impedance_torque(q[:, :7], dq[:, :7], q_ref)
-        effort[:, 7:] += self.gains.finger_stiffness_n_m * (
-            robot.FINGER_OPENING_M - q[:, 7:]
-        ) - self.gains.finger_damping_ns_m * dq[:, 7:]
+        effort[:, 7:] += (
+            self.gains.finger_stiffness_n_m * (robot.FINGER_OPENING_M - q[:, 7:])
+            - self.gains.finger_damping_ns_m * dq[:, 7:]
+        )
         k_hand = float(self.model.tendon_stiffness[self.ids.hand_tendon])
         d_hand = float(self.model.tendon_damping[self.ids.hand_tendon])
         offset = hand_m - ee_m

@@ -21,6 +21,7 @@ joints 1 to 6, damped least squares with the elbow-swivel preference in the null
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -29,7 +30,7 @@ from labanrec.errors import PlanningError
 from labanrec.laban import ShapeForm
 from labanrec.robot import PANDA_LIMITS, PandaKinematics
 
-FloatArray = npt.NDArray[np.float64]
+FloatArray = npt.NDArray[np.floating[Any]]
 
 _C45 = float(np.cos(np.pi / 4))
 

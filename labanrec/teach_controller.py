@@ -25,6 +25,7 @@ force (gravity compensation) plus the impedance torque
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -35,7 +36,7 @@ from labanrec.robot import PANDA_LIMITS, PandaKinematics
 from labanrec.scene import SceneIds
 from labanrec.shape_forms import FormPosture
 
-FloatArray = npt.NDArray[np.float64]
+FloatArray = npt.NDArray[np.floating[Any]]
 
 
 @dataclass(frozen=True)

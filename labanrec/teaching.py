@@ -20,9 +20,10 @@ How each setting shapes the hand's motion (numbers in :data:`TEACHING_TABLE`):
 - Retreating (Hesitant): ``retreats_per_movement`` times per movement the forward
   stroke halts smoothly (in ``retreat_ramp_s``), the hand backs off by
   ``retreat_depth_m`` in ``retreat_back_s`` (sudden), recovers over
-  ``retreat_resume_s`` and the stroke goes on, inside the overall Sustained motion. Spoke-like retreats go
-  straight back along the path; Arc-like retreats leave it along an arc (height
-  ``arc_height_ratio`` of the depth) that rises above the path, in the vertical plane.
+  ``retreat_resume_s`` and the stroke goes on, inside the overall Sustained motion.
+  Spoke-like retreats go straight back along the path; Arc-like retreats leave it
+  along an arc (height ``arc_height_ratio`` of the depth) that rises above the path,
+  in the vertical plane.
 - Waypoints: the hand rests ``rest_s`` at each waypoint (the teacher's pause).
 
 A seeded, smooth tremor of ``tremor_m`` (a person's hand is never still) and a jitter
@@ -33,6 +34,7 @@ while the same seed gives the same take.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -41,7 +43,7 @@ from labanrec.expressions import Expression
 from labanrec.laban import Directional, Flow, Space, Time
 from labanrec.workspace import LINE_ORDER
 
-FloatArray = npt.NDArray[np.float64]
+FloatArray = npt.NDArray[np.floating[Any]]
 
 
 @dataclass(frozen=True)
@@ -249,9 +251,15 @@ def plan_hand(
         bulge_dir = _bulge_direction(p0, p1)
         bulge = table.indirect_bulge_m if effort.space is Space.INDIRECT else 0.0
 
-        def path(s: FloatArray, p0: FloatArray = p0, chord: FloatArray = chord,
-                 bulge: float = bulge, bulge_dir: FloatArray = bulge_dir) -> FloatArray:
-            return p0 + s[:, None] * chord + (bulge * np.sin(np.pi * s))[:, None] * bulge_dir  # fmt: skip
+        def path(
+            s: FloatArray,
+            p0: FloatArray = p0,
+            chord: FloatArray = chord,
+            bulge: float = bulge,
+            bulge_dir: FloatArray = bulge_dir,
+        ) -> FloatArray:
+            arc = (bulge * np.sin(np.pi * s))[:, None] * bulge_dir
+            return p0 + s[:, None] * chord + arc
 
         fine = np.linspace(0.0, 1.0, 512)
         length_m = float(np.sum(np.linalg.norm(np.diff(path(fine), axis=0), axis=1)))

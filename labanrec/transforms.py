@@ -11,13 +11,14 @@ from __future__ import annotations
 import functools
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from labanrec import robot
 
-FloatArray = npt.NDArray[np.float64]
+FloatArray = npt.NDArray[np.floating[Any]]
 
 
 @dataclass(frozen=True)
@@ -71,9 +72,7 @@ def link_transforms(
     kin = robot.kinematics()
     model, data = kin.model, kin.data
     qs = np.atleast_2d(np.asarray(q_rad, dtype=np.float64))
-    frame_ids = [
-        (int(model.getFrameId(j.parent)), int(model.getFrameId(j.child))) for j in joints
-    ]
+    frame_ids = [(int(model.getFrameId(j.parent)), int(model.getFrameId(j.child))) for j in joints]
     translation = np.empty((len(qs), len(joints), 3))
     rotation = np.empty((len(qs), len(joints), 4))
     for n, q in enumerate(qs):

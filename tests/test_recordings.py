@@ -57,7 +57,7 @@ def test_layout_matches_schemas(shipped_recording: Path) -> None:
         schema = found.schemas[channel.schema_id]
         assert schema.name == entry["type"] and schema.encoding == "ros2msg"
         assert channel.message_encoding == "cdr"
-        definition = (SCHEMAS / "ros2msg" / (entry["type"].replace("/", "__") + ".msg"))
+        definition = SCHEMAS / "ros2msg" / (entry["type"].replace("/", "__") + ".msg")
         assert schema.data.decode() == definition.read_text()
         count = found.statistics.channel_message_counts[channel.id]
         if entry["rate"] == "once":
@@ -95,7 +95,9 @@ def test_rosbags_decodes_joint_states(shipped_recording: Path) -> None:
     from rosbags.typesys import Stores, get_typestore
 
     _, batch = mcapfile.read_joint_states(shipped_recording)
-    with AnyReader([shipped_recording], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+    with AnyReader(
+        [shipped_recording], default_typestore=get_typestore(Stores.ROS2_HUMBLE)
+    ) as reader:
         connections = [c for c in reader.connections if c.topic == "/joint_states"]
         positions = [
             reader.deserialize(raw, conn.msgtype).position

@@ -50,8 +50,10 @@ def test_scene_has_actuators_lines_and_hand() -> None:
     assert len(ids.arm_actuators) == 7 and len(ids.finger_actuators) == 2
     for i, act in enumerate(ids.arm_actuators):
         assert model.actuator_gainprm[act, 0] == 1.0  # a torque motor
-        assert np.allclose(model.actuator_ctrlrange[act], [-robot.PANDA_LIMITS.tau_max_nm[i],
-                                                           robot.PANDA_LIMITS.tau_max_nm[i]])
+        assert np.allclose(
+            model.actuator_ctrlrange[act],
+            [-robot.PANDA_LIMITS.tau_max_nm[i], robot.PANDA_LIMITS.tau_max_nm[i]],
+        )
     names = {model.geom(i).name for i in range(model.ngeom)}
     assert {"floor", "line_A", "line_B", "line_C", "waypoint_0"} <= names
     assert model.nmocap == 1
