@@ -86,6 +86,7 @@ def record_interactive(config: RecordConfig, *, max_duration_s: float = 600.0) -
     model, data, ids = session.model, session.data, session.ids
     model.tendon_stiffness[ids.hand_tendon] = 0.0  # the mouse replaces the virtual hand
     model.tendon_damping[ids.hand_tendon] = 0.0
+    data.mocap_pos[ids.hand_mocap] = (0.0, 0.0, -5.0)  # out of sight, out of the mouse's way
     writer = RecordingWriter(config.output, force=config.force)  # refuses before the window
     take = _Take()
     try:
@@ -95,18 +96,12 @@ def record_interactive(config: RecordConfig, *, max_duration_s: float = 600.0) -
     except Exception as exc:
         writer.abort()
         raise DisplayError(f"cannot open MuJoCo's viewer: {exc}") from None
-    with viewer.lock():  # look at the end effector, the lines behind it
-        viewer.cam.lookat[:] = data.site_xpos[ids.ee_site]
-        viewer.cam.distance = 1.4
-        viewer.cam.azimuth = 200.0
-        viewer.cam.elevation = -20.0
     nq = len(robot.JOINT_NAMES)
     rows: dict[str, list[np.ndarray]] = {
         k: [] for k in ("q", "dq", "act", "ref", "ee", "hand", "f")
     }
     step = 0
     t_take0 = 0.0
-    perturbation = np.zeros_like(data.xfrc_applied)
     wall0 = time.perf_counter()
     try:
         with viewer:
@@ -117,10 +112,12 @@ def record_interactive(config: RecordConfig, *, max_duration_s: float = 600.0) -
                 with viewer.lock():
                     if step % session.controller.decimation == 0:
                         session.controller.update(data)
-                    data.xfrc_applied[:] = perturbation  # the mouse's force, from the last sync
-                    dragging = bool(np.any(perturbation))
-                    selected = int(np.argmax(np.abs(perturbation).sum(axis=1)))
-                    force = perturbation[selected, :3].copy() if dragging else np.zeros(3)
+                    # The mouse's force: MuJoCo's perturbation of the selected link.
+                    data.xfrc_applied[:] = 0.0
+                    mujoco.mjv_applyPerturbForce(model, data, viewer.perturb)
+                    selected = int(viewer.perturb.select)
+                    dragging = bool(viewer.perturb.active) and selected > 0
+                    force = data.xfrc_applied[selected, :3].copy() if dragging else np.zeros(3)
                     hand = (
                         np.array(viewer.perturb.refpos, dtype=np.float64)
                         if dragging
@@ -139,11 +136,13 @@ def record_interactive(config: RecordConfig, *, max_duration_s: float = 600.0) -
                         rows["f"].append(force)
                 step += 1
                 if step % 16 == 0:
-                    with viewer.lock():
-                        data.xfrc_applied[:] = 0.0
-                    viewer.sync()  # applies the viewer's perturbation to data.xfrc_applied
-                    with viewer.lock():
-                        perturbation = data.xfrc_applied.copy()
+                    if step == 16:  # after the first frame: look at the end effector
+                        with viewer.lock():
+                            viewer.cam.lookat[:] = data.site_xpos[ids.ee_site]
+                            viewer.cam.distance = 1.4
+                            viewer.cam.azimuth = 200.0
+                            viewer.cam.elevation = -20.0
+                    viewer.sync()
                     lag = data.time - (time.perf_counter() - wall0)
                     if lag > 0:
                         time.sleep(lag)
