@@ -28,10 +28,10 @@ PHYSICS_TIMESTEP_S = 0.001
 ARM_ARMATURE_KG_M2 = 0.1
 """Rotor inertia added to every arm joint (the URDF has none; the real drives do)."""
 
-HAND_STIFFNESS_N_M = 1500.0
+HAND_STIFFNESS_N_M = 3000.0
 """Stiffness of the virtual hand's grip (a firm human grasp through a compliant arm)."""
 
-HAND_DAMPING_N_S_M = 60.0
+HAND_DAMPING_N_S_M = 150.0
 """Damping of the virtual hand's grip along the spring."""
 
 EE_SITE = "ee"

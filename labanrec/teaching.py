@@ -74,7 +74,7 @@ class TeachingTable:
     """
 
     sustained_speed_m_s: float = 0.09
-    sudden_speed_m_s: float = 0.32
+    sudden_speed_m_s: float = 0.28
     min_sustained_s: float = 2.6
     min_sudden_s: float = 0.65
     rest_s: float = 0.7
@@ -82,14 +82,14 @@ class TeachingTable:
     end_rest_s: float = 0.8
     indirect_bulge_m: float = 0.10
     free_via_points: int = 2
-    via_speed_ratio: float = 0.35
+    via_speed_ratio: float = 0.2
     retreats_per_movement: int = 2
     retreat_depth_m: float = 0.08
-    retreat_back_s: float = 0.40
+    retreat_back_s: float = 0.5
     retreat_resume_s: float = 1.1
     retreat_ramp_s: float = 0.25
     arc_height_ratio: float = 0.4
-    retreat_at: tuple[float, ...] = field(default=(0.22, 0.58))
+    retreat_at: tuple[float, ...] = field(default=(0.17, 0.5))
     tremor_m: float = 0.0015
     tremor_hz: float = 1.5
     duration_jitter: float = 0.04
@@ -299,7 +299,7 @@ def plan_hand(
         pieces.append(path(s) + offset)
         events.append(PlanEvent("movement", label, t_s, t_s + n * dt_s))
         for k in range(1, strokes):
-            t_via = t_s + k / strokes * n * dt_s
+            t_via = t_s + float(np.searchsorted(tau, k / strokes)) * dt_s
             events.append(PlanEvent("via_point", label, t_via, t_via))
         t_s += n * dt_s
         final_rest = table.end_rest_s if m == len(waypoints) - 2 else table.rest_s

@@ -1,0 +1,116 @@
+"""The one table of thresholds behind every Laban label.
+
+No source publishes thresholds for Laban labels (laban-descriptors.md): each number
+below was calibrated on labanrec's six recordings (``python benchmarks/calibrate.py``
+prints every measured value beside its threshold) and placed between the values of the
+two poles, then checked against the property tests (resampling, noise, renaming, time
+stretching, synthetic paths). Every label reports its measured value, this threshold
+and the margin between them. Override any entry from a TOML or JSON file with
+``labanrec annotate --thresholds FILE`` (keys as below).
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from labanrec.errors import InputError
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Thresholds of the Laban labels (units in the names).
+
+    Attributes:
+        sudden_mean_speed_m_s: Time. A movement whose traversal speed (the length of its
+            advancing path, retreats cut out, over its duration) is above this is
+            Sudden, else Sustained. The paper defines Time as how long the traversal
+            takes; dividing by the distance makes it comparable across movements.
+        direct_min_straightness: Space. Straightness D/L (Batschelet's straightness
+            index, the inverse of Larboulette & Gibet's E_S) of a movement's advancing
+            path at or above this is Direct, else Indirect.
+        free_min_waypoints: Flow. A movement passing this many waypoints or more is Free
+            (the paper: exactly 2 = Bound, more than 2 = Free).
+        strong_max_wrist_range_deg: Weight. Joint 7 moving less than this over the whole
+            recording is Strong (the paper: the end-effector joints do not move at all).
+        strong_max_finger_range_m: Weight. The fingers must also move less than this.
+        stop_speed_ratio: A stop is speed below this fraction of the recording's peak...
+        stop_min_speed_m_s: ...or below this speed, whichever is larger...
+        stop_min_duration_s: ...for at least this long.
+        submovement_dip_ratio: A speed minimum below this fraction of the smaller of its
+            two neighbouring peaks is a sub-movement boundary (a via point).
+        submovement_min_peak_ratio: Peaks below this fraction of the movement's peak
+            speed are ignored (tremor, rests).
+        retreat_min_speed_m_s: A retreat is the end effector moving away from the
+            waypoint it is heading to faster than this...
+        retreat_min_duration_s: ...for at least this long...
+        retreat_min_distance_m: ...gaining at least this distance from the goal.
+        retreating_min_per_movement: Shape Quality. Retreating when the recording has at
+            least this many retreats per movement on average.
+        spoke_min_straightness: Directional mode. A retreat whose path has straightness
+            D/L at or above this is Spoke-like, else Arc-like.
+        ball_max_tool_radial: Shape Form. Tool axis pointing back towards the base: its
+            radial component (unit tool axis . horizontal unit vector from the base to
+            the end effector) below this is Ball-like.
+        screw_max_abs_tool_radial: Shape Form. A tool axis with a radial component within
+            +/- this (pointing straight down) is Screw-like.
+        wall_min_height_m: Shape Form. A tool axis tilted 45 degrees outwards with the end
+            effector at least this high is Wall-like (the arm stretched upwards), lower
+            is Pin-like (the arm reaching forward).
+        static_min_form_share: The form is held (static) when at least this share of the
+            samples shows it.
+    """
+
+    sudden_mean_speed_m_s: float = 0.25
+    direct_min_straightness: float = 0.85
+    free_min_waypoints: int = 3
+    strong_max_wrist_range_deg: float = 1.0
+    strong_max_finger_range_m: float = 0.001
+    stop_speed_ratio: float = 0.05
+    stop_min_speed_m_s: float = 0.01
+    stop_min_duration_s: float = 0.25
+    submovement_dip_ratio: float = 0.6
+    submovement_min_peak_ratio: float = 0.4
+    retreat_min_speed_m_s: float = 0.02
+    retreat_min_duration_s: float = 0.1
+    retreat_min_distance_m: float = 0.03
+    retreating_min_per_movement: float = 1.0
+    spoke_min_straightness: float = 0.95
+    ball_max_tool_radial: float = -0.35
+    screw_max_abs_tool_radial: float = 0.35
+    wall_min_height_m: float = 0.695
+    static_min_form_share: float = 0.9
+
+    def as_dict(self) -> dict[str, float]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+DEFAULT_THRESHOLDS = Thresholds()
+
+
+def load_thresholds(path: str | Path, base: Thresholds = DEFAULT_THRESHOLDS) -> Thresholds:
+    """Thresholds with the entries of a TOML or JSON file overriding ``base``.
+
+    Raises:
+        InputError: unreadable file, unknown key or a value that is not a number.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+        data: Any = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"cannot read thresholds: {str(exc).splitlines()[0]}", path=path) from None
+    if not isinstance(data, dict):
+        raise InputError("thresholds must be a table of name = value", path=path)
+    known = {f.name: f for f in fields(Thresholds)}
+    changes: dict[str, float | int] = {}
+    for key, value in data.items():
+        if key not in known:
+            raise InputError(f"unknown threshold {key!r} (known: {', '.join(known)})", path=path)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"{key}: must be a number (got {value!r})", path=path)
+        changes[key] = int(value) if known[key].type in ("int", int) else float(value)
+    return replace(base, **changes)  # type: ignore[arg-type]
