@@ -437,3 +437,58 @@ def best_matches(annotation: Annotation) -> tuple[tuple[str, int], ...]:
     }
     top = max(scores.values())
     return tuple((name, score) for name, score in scores.items() if score == top)
+
+
+_FEATURE_TITLES = {
+    "time": "Time",
+    "space": "Space",
+    "flow": "Flow",
+    "weight": "Weight",
+    "shape_form": "Shape Form",
+    "shape_quality": "Shape Quality",
+    "directional": "Directional",
+}
+
+
+def format_annotation(annotation: Annotation) -> str:
+    """A readable report: the labels with value, threshold and margin, the movements, the check."""
+    a = annotation
+    lines = [
+        f"{a.source}: {a.duration_s:.2f} s, {len(a.movements)} movements",
+        "",
+        f"{'feature':<14} {'label':<11} {'measured':>9} {'threshold':>9} {'margin':>8}  descriptor",
+    ]
+    for feature in FEATURES:
+        label = a.labels[feature]
+        lines.append(
+            f"{_FEATURE_TITLES[feature]:<14} {label.value:<11} {label.measured:>9.4g} "
+            f"{label.threshold:>9.4g} {label.margin:>8.3g}  {label.descriptor}"
+        )
+    form = a.labels["shape_form"].details
+    lines.append(
+        f"{'':<14} form held {form.get('share', 0.0):.0%} of the time"
+        f" ({'static' if form.get('static') else 'not static'}); tool "
+        f"{form.get('tool_angle_from_down_deg', 0.0):.0f} deg from straight down, "
+        f"end effector at {form.get('height_m', 0.0):.2f} m"
+    )
+    lines.append("")
+    lines.append(
+        f"{'movement':<9} {'start s':>8} {'dur s':>6} {'path m':>7} {'mean m/s':>8} "
+        f"{'peak m/s':>8} {'D/L':>6} {'waypts':>6} {'retreats':>8} {'LDLJ':>7} {'SPARC':>6}"
+    )
+    for m in a.movements:
+        lines.append(
+            f"{m.label:<9} {m.start_s:>8.2f} {m.duration_s:>6.2f} {m.path_length_m:>7.3f} "
+            f"{m.mean_speed_m_s:>8.3f} {m.peak_speed_m_s:>8.3f} {m.straightness:>6.3f} "
+            f"{m.waypoint_count:>6d} {len(m.retreats):>8d} {m.ldlj:>7.2f} {m.sparc:>6.2f}"
+        )
+    lines.append("")
+    best = ", ".join(f"{name} ({score}/{len(FEATURES)})" for name, score in a.best_matches)
+    lines.append(f"best match:    {best}")
+    if a.expected is not None:
+        if a.violations:
+            lines.append(f"check {a.expected}: FAILED")
+            lines.extend(f"  - {v}" for v in a.violations)
+        else:
+            lines.append(f"check {a.expected}: ok (all {len(FEATURES)} labels match)")
+    return "\n".join(lines)

@@ -77,7 +77,7 @@ class TeachingTable:
     sudden_speed_m_s: float = 0.28
     min_sustained_s: float = 2.6
     min_sudden_s: float = 0.65
-    rest_s: float = 0.7
+    rest_s: float = 1.0
     start_rest_s: float = 0.6
     end_rest_s: float = 0.8
     indirect_bulge_m: float = 0.10
@@ -90,7 +90,7 @@ class TeachingTable:
     retreat_ramp_s: float = 0.25
     arc_height_ratio: float = 0.4
     retreat_at: tuple[float, ...] = field(default=(0.17, 0.5))
-    tremor_m: float = 0.0015
+    tremor_m: float = 0.0008
     tremor_hz: float = 1.5
     duration_jitter: float = 0.04
 
@@ -266,7 +266,9 @@ def plan_hand(
         base_s = max(length_m / speed, min_duration)
         base_s *= 1.0 + table.duration_jitter * float(rng.uniform(-1.0, 1.0))
         phases = table.retreat_at[: table.retreats_per_movement] if expression.is_hesitant else ()
-        pause_s = table.retreat_back_s + table.retreat_resume_s
+        # The stroke's clock restarts half way through the recovery, so the hand never
+        # comes to a dead stop between a recovery and the stroke going on.
+        pause_s = table.retreat_back_s + 0.5 * table.retreat_resume_s
         ramp_s = table.retreat_ramp_s
         duration = base_s + len(phases) * (pause_s + ramp_s)
         n = max(int(round(duration / dt_s)), 2)
@@ -279,9 +281,9 @@ def plan_hand(
         for k, phase in enumerate(phases):
             ramp_start = phase * base_s + k * (pause_s + ramp_s)
             back_start = ramp_start + ramp_s
-            resume_end = back_start + pause_s
+            restart = back_start + pause_s
             halted += _min_jerk((time_rel - ramp_start) / ramp_s)
-            halted -= _min_jerk((time_rel - resume_end) / ramp_s)
+            halted -= _min_jerk((time_rel - restart) / ramp_s)
             h += _min_jerk((time_rel - back_start) / table.retreat_back_s)
             h -= _min_jerk((time_rel - back_start - table.retreat_back_s) / table.retreat_resume_s)
             events.append(

@@ -71,15 +71,25 @@ class JointTrajectory:
         return (len(self.time_s) - 1) / self.duration_s if self.duration_s > 0 else 0.0
 
     def resampled(self, rate_hz: float) -> JointTrajectory:
-        """The trajectory on a uniform grid at ``rate_hz`` (cubic spline through samples)."""
+        """The trajectory on a uniform grid at ``rate_hz``.
+
+        Denser input is first averaged over one grid step (a box filter, so that sample
+        noise does not alias into the grid), then a cubic spline through the samples
+        gives the grid values.
+        """
         from scipy.interpolate import CubicSpline
+        from scipy.ndimage import uniform_filter1d
 
         n = int(np.floor(self.duration_s * rate_hz)) + 1
         grid = np.arange(n) / rate_hz + float(self.time_s[0])
+        q_in = self.q_rad
+        per_step = int(round(self.mean_rate_hz / rate_hz)) if self.mean_rate_hz > 0 else 1
+        if per_step >= 2:
+            q_in = uniform_filter1d(q_in, size=per_step, axis=0, mode="nearest")
         if len(self.time_s) >= 4:
-            q = CubicSpline(self.time_s, self.q_rad, axis=0)(grid)
+            q = CubicSpline(self.time_s, q_in, axis=0)(grid)
         else:
-            q = np.stack([np.interp(grid, self.time_s, c) for c in self.q_rad.T], axis=1)
+            q = np.stack([np.interp(grid, self.time_s, c) for c in q_in.T], axis=1)
         fingers = (
             np.stack([np.interp(grid, self.time_s, c) for c in self.finger_m.T], axis=1)
             if self.finger_m.shape[1]

@@ -1,0 +1,138 @@
+"""The Laban annotator: the paper's labels on the recordings, and their invariances."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from labanrec.annotate import FEATURES, annotate, expected_labels
+from labanrec.expressions import BUILTIN_EXPRESSIONS
+from labanrec.robot import kinematics
+from labanrec.shape_forms import FORM_POSTURES, solve_form_ik
+from labanrec.laban import ShapeForm
+from labanrec.trajectory import load_trajectory
+
+from .conftest import EXPRESSION_NAMES, RECORDINGS
+
+
+def test_shipped_recordings_carry_the_papers_labels(shipped_recording: Path) -> None:
+    """Each recording is labelled exactly as the paper's table and passes its own check."""
+    expression = BUILTIN_EXPRESSIONS[shipped_recording.stem]
+    annotation = annotate(shipped_recording)
+    assert annotation.label_values() == expected_labels(expression)
+    assert annotation.expected == expression.name and annotation.passed
+    assert (expression.name, len(FEATURES)) in annotation.best_matches
+    for label in annotation.labels.values():
+        assert label.margin >= 0 and np.isfinite(label.measured)
+
+
+def test_other_expressions_fail(shipped_recording: Path) -> None:
+    """Checking a recording against any other of the six expressions fails."""
+    for name in EXPRESSION_NAMES:
+        if name == shipped_recording.stem:
+            continue
+        annotation = annotate(shipped_recording, expect=name)
+        assert annotation.passed is False
+        wanted = expected_labels(BUILTIN_EXPRESSIONS[name])
+        assert {v.feature for v in annotation.violations} == {
+            f for f in FEATURES if annotation.labels[f].value != wanted[f]
+        }
+
+
+def _labels(time_s: np.ndarray, q: np.ndarray) -> dict[str, str]:
+    return annotate((time_s, q)).label_values()
+
+
+@pytest.mark.parametrize("name", EXPRESSION_NAMES)
+def test_labels_survive_resampling_and_noise(name: str) -> None:
+    """Labels stay the same at 100 Hz and 250 Hz and with 1e-4 rad of noise (no metadata)."""
+    trajectory = load_trajectory(RECORDINGS / f"{name}.mcap")
+    reference = annotate(RECORDINGS / f"{name}.mcap").label_values()
+    t, q = trajectory.time_s, trajectory.q_rad
+    assert _labels(t, q) == reference  # the stops-based segmentation agrees too
+    for rate_hz in (100, 250):
+        grid = np.arange(0.0, t[-1], 1.0 / rate_hz)
+        resampled = np.stack([np.interp(grid, t, column) for column in q.T], axis=1)
+        assert _labels(grid, resampled) == reference, rate_hz
+    noisy = q + np.random.default_rng(1).normal(0.0, 1e-4, q.shape)
+    assert _labels(t, noisy) == reference
+
+
+@pytest.mark.parametrize("name", ["happy", "angry"])
+def test_stretching_sudden_by_four_makes_it_sustained(name: str) -> None:
+    """Four times slower turns Time to Sustained and leaves every other label."""
+    trajectory = load_trajectory(RECORDINGS / f"{name}.mcap")
+    before = _labels(trajectory.time_s, trajectory.q_rad)
+    after = _labels(trajectory.time_s * 4.0, trajectory.q_rad)
+    assert before["time"] == "sudden" and after["time"] == "sustained"
+    assert {k: v for k, v in after.items() if k != "time"} == {
+        k: v for k, v in before.items() if k != "time"
+    }
+
+
+def _min_jerk(tau: np.ndarray) -> np.ndarray:
+    tau = np.clip(tau, 0.0, 1.0)
+    return 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+
+
+def _follow_path(points: np.ndarray) -> np.ndarray:
+    """Joint samples that put the TCP on each point, Screw-like form held (IK)."""
+    kin = kinematics()
+    posture = FORM_POSTURES[ShapeForm.SCREW]
+    q = None
+    out = []
+    for p in points:
+        result = solve_form_ik(kin, posture, p, q)
+        assert result.position_error_m < 1e-4
+        q = result.q_rad
+        out.append(q)
+    return np.array(out)
+
+
+def _synthetic(path_fn, duration_s: float = 3.0, rest_s: float = 0.6, steps: int = 0):  # type: ignore[no-untyped-def]
+    rate = 100.0
+    t = np.arange(0.0, duration_s + 2 * rest_s, 1.0 / rate)
+    tau = np.clip((t - rest_s) / duration_s, 0.0, 1.0)
+    s = _min_jerk(tau)
+    for k in range(steps):  # quick backward steps, each 7 cm, inside the stroke
+        start = rest_s + duration_s * (k + 1) / (steps + 1) - 0.3
+        bump = _min_jerk((t - start) / 0.3) - _min_jerk((t - start - 0.3) / 0.6)
+        s = s - bump * 0.07 / 0.4
+    return t, _follow_path(np.array([path_fn(v) for v in s]))
+
+
+def _line(s: float) -> np.ndarray:
+    return np.array([0.45, 0.2 - 0.4 * s, 0.35])
+
+
+def _half_circle(s: float) -> np.ndarray:
+    angle = np.pi * s
+    return np.array([0.45 - 0.2 * np.sin(angle), 0.2 * np.cos(angle), 0.35])
+
+
+def test_synthetic_straight_line_is_direct() -> None:
+    """A straight end-effector line built by IK is Direct, Bound, with no retreat."""
+    annotation = annotate(_synthetic(_line))
+    assert len(annotation.movements) == 1
+    assert annotation.labels["space"].value == "direct"
+    assert annotation.labels["flow"].value == "bound"
+    assert annotation.labels["shape_quality"].value == "none"
+    assert annotation.labels["shape_form"].value == "screw-like"
+
+
+def test_synthetic_half_circle_is_indirect() -> None:
+    """A half circle built by IK is Indirect (straightness 2/pi)."""
+    annotation = annotate(_synthetic(_half_circle))
+    assert annotation.labels["space"].value == "indirect"
+    assert abs(annotation.labels["space"].measured - 2 / np.pi) < 0.05
+
+
+@pytest.mark.parametrize("steps", [1, 2, 3])
+def test_synthetic_backward_steps_are_counted(steps: int) -> None:
+    """A straight path with N quick backward steps has exactly N Spoke-like retreats."""
+    annotation = annotate(_synthetic(_line, duration_s=8.0, steps=steps))
+    assert sum(len(m.retreats) for m in annotation.movements) == steps
+    assert annotation.labels["directional"].value == "spoke-like"
+    assert annotation.labels["space"].value == "direct"
