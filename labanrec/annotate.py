@@ -181,10 +181,23 @@ class Annotation:
         }
 
 
-def _label(feature: str, value: str, measured: float, threshold: float, descriptor: str,
-           details: dict[str, float] | None = None) -> Label:  # fmt: skip
-    return Label(feature, value, float(measured), float(threshold),
-                 float(abs(measured - threshold)), descriptor, details or {})  # fmt: skip
+def _label(
+    feature: str,
+    value: str,
+    measured: float,
+    threshold: float,
+    descriptor: str,
+    details: dict[str, float] | None = None,
+) -> Label:
+    return Label(
+        feature,
+        value,
+        float(measured),
+        float(threshold),
+        float(abs(measured - threshold)),
+        descriptor,
+        details or {},
+    )
 
 
 def _movement_report(kin: D.Kinematics, m: Movement) -> MovementReport:
@@ -240,15 +253,25 @@ def _shape_form_label(kin: D.Kinematics, th: Thresholds) -> tuple[Label, dict[st
     height = kin.position_m[:, 2]
     forms = _form_of(radial, height, th)
     counts = Counter(forms.tolist())
-    shares = {f: counts.get(f, 0) / len(forms) for f in ("wall-like", "ball-like", "pin-like", "screw-like")}
+    shares = {
+        f: counts.get(f, 0) / len(forms)
+        for f in ("wall-like", "ball-like", "pin-like", "screw-like")
+    }
     form, share = max(shares.items(), key=lambda kv: kv[1])
     r = float(np.median(radial))
     h = float(np.median(height))
     if form == "ball-like":
-        measured, threshold, descriptor = r, th.ball_max_tool_radial, "median tool-axis radial component"
+        measured, threshold, descriptor = (
+            r,
+            th.ball_max_tool_radial,
+            "median tool-axis radial component",
+        )
     elif form == "screw-like":
-        measured, threshold, descriptor = (abs(r), th.screw_max_abs_tool_radial,
-                                           "median |tool-axis radial component|")  # fmt: skip
+        measured, threshold, descriptor = (
+            abs(r),
+            th.screw_max_abs_tool_radial,
+            "median |tool-axis radial component|",
+        )
     else:
         measured, threshold, descriptor = h, th.wall_min_height_m, "median end-effector height (m)"
     tilt = np.degrees(np.arccos(np.clip(-kin.tool_axis[:, 2], -1.0, 1.0)))
@@ -305,72 +328,112 @@ def annotate(
             names = [str(n) for n in wp.get("order", [])]
             if waypoints.ndim != 2 or waypoints.shape[1] != 3 or len(names) != len(waypoints):
                 waypoints = names = None
-        if session and isinstance(session.get("expression"), dict):
-            session_expression = str(session["expression"].get("name"))  # type: ignore[union-attr]
+        expression_meta = session.get("expression") if session else None
+        if isinstance(expression_meta, dict):
+            session_expression = str(expression_meta.get("name"))
     if trajectory.duration_s < 0.5:
-        raise InputError(f"recording too short ({trajectory.duration_s:.2f} s)", path=trajectory.source)
+        raise InputError(
+            f"recording too short ({trajectory.duration_s:.2f} s)", path=trajectory.source
+        )
     th = thresholds
     kin = D.kinematics(trajectory)
     movements = segment(kin, th, waypoints, names)
     if not movements:
-        raise InputError("the end effector does not move (no movement found)", path=trajectory.source)
+        raise InputError(
+            "the end effector does not move (no movement found)", path=trajectory.source
+        )
     reports = tuple(_movement_report(kin, m) for m in movements)
     labels: dict[str, Label] = {}
 
     traversal = float(np.median([r.traversal_speed_m_s for r in reports]))
     labels["time"] = _label(
-        "time", "sudden" if traversal > th.sudden_mean_speed_m_s else "sustained",
-        traversal, th.sudden_mean_speed_m_s, "median movement traversal speed (m/s)",
-        {"median_duration_s": float(np.median([r.duration_s for r in reports])),
-         "mean_speed_m_s": float(np.median([r.mean_speed_m_s for r in reports])),
-         "peak_speed_m_s": float(max(r.peak_speed_m_s for r in reports)),
-         "time_effort_m_s2": float(np.median([r.time_effort_m_s2 for r in reports]))},
-    )  # fmt: skip
+        "time",
+        "sudden" if traversal > th.sudden_mean_speed_m_s else "sustained",
+        traversal,
+        th.sudden_mean_speed_m_s,
+        "median movement traversal speed (m/s)",
+        {
+            "median_duration_s": float(np.median([r.duration_s for r in reports])),
+            "mean_speed_m_s": float(np.median([r.mean_speed_m_s for r in reports])),
+            "peak_speed_m_s": float(max(r.peak_speed_m_s for r in reports)),
+            "time_effort_m_s2": float(np.median([r.time_effort_m_s2 for r in reports])),
+        },
+    )
     straight = float(np.median([r.straightness for r in reports]))
     labels["space"] = _label(
-        "space", "direct" if straight >= th.direct_min_straightness else "indirect",
-        straight, th.direct_min_straightness, "median movement straightness D/L",
+        "space",
+        "direct" if straight >= th.direct_min_straightness else "indirect",
+        straight,
+        th.direct_min_straightness,
+        "median movement straightness D/L",
         {"max_deviation_ratio": float(np.median([r.max_deviation_ratio for r in reports]))},
-    )  # fmt: skip
+    )
     waypoint_count = float(np.median([r.waypoint_count for r in reports]))
     labels["flow"] = _label(
-        "flow", "free" if waypoint_count >= th.free_min_waypoints else "bound",
-        waypoint_count, th.free_min_waypoints - 0.5, "median waypoints per movement",
-        {"ldlj": float(np.median([r.ldlj for r in reports])),
-         "sparc": float(np.median([r.sparc for r in reports])),
-         "flow_effort_m_s3": float(np.median([r.flow_effort_m_s3 for r in reports]))},
-    )  # fmt: skip
+        "flow",
+        "free" if waypoint_count >= th.free_min_waypoints else "bound",
+        waypoint_count,
+        th.free_min_waypoints - 0.5,
+        "median waypoints per movement",
+        {
+            "ldlj": float(np.median([r.ldlj for r in reports])),
+            "sparc": float(np.median([r.sparc for r in reports])),
+            "flow_effort_m_s3": float(np.median([r.flow_effort_m_s3 for r in reports])),
+        },
+    )
     wrist_deg = float(np.degrees(np.ptp(kin.q_rad[:, 6])))
-    finger = float(np.max(np.ptp(trajectory.finger_m, axis=0))) if trajectory.finger_m.shape[1] else 0.0
+    finger = (
+        float(np.max(np.ptp(trajectory.finger_m, axis=0))) if trajectory.finger_m.shape[1] else 0.0
+    )
     strong = wrist_deg < th.strong_max_wrist_range_deg and finger < th.strong_max_finger_range_m
     labels["weight"] = _label(
-        "weight", "strong" if strong else "light", wrist_deg, th.strong_max_wrist_range_deg,
+        "weight",
+        "strong" if strong else "light",
+        wrist_deg,
+        th.strong_max_wrist_range_deg,
         "joint 7 range of motion (deg)",
-        {"finger_range_m": finger,
-         "weight_effort_m2_s2": float(max(r.weight_effort_m2_s2 for r in reports))},
-    )  # fmt: skip
+        {
+            "finger_range_m": finger,
+            "weight_effort_m2_s2": float(max(r.weight_effort_m2_s2 for r in reports)),
+        },
+    )
     labels["shape_form"], shares = _shape_form_label(kin, th)
     retreats = [r for m in reports for r in m.retreats]
     per_movement = len(retreats) / len(reports)
     retreating = per_movement >= th.retreating_min_per_movement
     labels["shape_quality"] = _label(
-        "shape_quality", "retreating" if retreating else "none", per_movement,
-        th.retreating_min_per_movement, "retreats per movement",
-        {"retreats": float(len(retreats)),
-         "mean_amplitude_m": float(np.mean([r["amplitude_m"] for r in retreats])) if retreats else 0.0},
-    )  # fmt: skip
+        "shape_quality",
+        "retreating" if retreating else "none",
+        per_movement,
+        th.retreating_min_per_movement,
+        "retreats per movement",
+        {
+            "retreats": float(len(retreats)),
+            "mean_amplitude_m": float(np.mean([r["amplitude_m"] for r in retreats]))
+            if retreats
+            else 0.0,
+        },
+    )
     if retreats:
         spoke_share = np.mean([r["straightness"] >= th.spoke_min_straightness for r in retreats])
         median_straightness = float(np.median([r["straightness"] for r in retreats]))
         labels["directional"] = _label(
-            "directional", "spoke-like" if median_straightness >= th.spoke_min_straightness else "arc-like",
-            median_straightness, th.spoke_min_straightness, "median retreat straightness D/L",
-            {"spoke_share": float(spoke_share),
-             "advance_straightness": float(np.median([r["advance_straightness"] for r in retreats]))},
-        )  # fmt: skip
+            "directional",
+            "spoke-like" if median_straightness >= th.spoke_min_straightness else "arc-like",
+            median_straightness,
+            th.spoke_min_straightness,
+            "median retreat straightness D/L",
+            {
+                "spoke_share": float(spoke_share),
+                "advance_straightness": float(
+                    np.median([r["advance_straightness"] for r in retreats])
+                ),
+            },
+        )
     else:
-        labels["directional"] = _label("directional", "none", 0.0, th.spoke_min_straightness,
-                                       "no retreats")  # fmt: skip
+        labels["directional"] = _label(
+            "directional", "none", 0.0, th.spoke_min_straightness, "no retreats"
+        )
     summary = {
         "movements": float(len(reports)),
         "mean_rate_hz": trajectory.mean_rate_hz,
@@ -393,8 +456,14 @@ def annotate(
     matches = best_matches(annotation)
     if expected_name is not None:
         expression = expect if isinstance(expect, Expression) else _expression(expected_name)
-        return Annotation(**{**annotation.__dict__, "expected": expression.name,
-                             "violations": check(annotation, expression), "best_matches": matches})  # fmt: skip
+        return Annotation(
+            **{
+                **annotation.__dict__,
+                "expected": expression.name,
+                "violations": check(annotation, expression),
+                "best_matches": matches,
+            }
+        )
     return Annotation(**{**annotation.__dict__, "best_matches": matches})
 
 

@@ -1,4 +1,6 @@
-"""A vectorised CDR codec for ``sensor_msgs/msg/JointState``.
+"""Vectorised CDR codecs: ``sensor_msgs/msg/JointState`` both ways, and encoders for the
+fixed-layout messages of a recording (``tf2_msgs/msg/TFMessage``,
+``geometry_msgs/msg/PoseStamped``, ``geometry_msgs/msg/WrenchStamped``).
 
 ROS 2 messages travel as CDR (XCDR1): a 4-byte encapsulation header (``00 01 00 00`` for
 little-endian), then the fields in order, each primitive aligned to its own size counted from
@@ -15,10 +17,17 @@ encoder therefore fills one constant template per batch and writes the stamps an
 through strided numpy views; the decoder parses the first message carefully, then decodes
 all messages with the same layout with one ``numpy.frombuffer`` over the joined payloads and
 parses the rest one by one. The output is byte-identical to ``mcap_ros2``'s serializer.
+
+The other encoders work the same way: within a batch every TFMessage has the same frame
+names (so the same string padding), every PoseStamped or WrenchStamped the same frame id;
+one template is filled through strided views. Each encoder has a ``*_block`` twin that
+returns the batch as one (N, L) ``uint8`` array (one row per message), which
+:mod:`labanrec.mcapfile` writes without splitting it into ``bytes`` objects.
 """
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -30,10 +39,15 @@ from labanrec.errors import InputError, RecordingFormatError
 
 FloatArray = npt.NDArray[np.float64]
 Int64Array = npt.NDArray[np.int64]
+UInt8Array = npt.NDArray[np.uint8]
 Payload = bytes | bytearray | memoryview
 
 TYPE_NAME = "sensor_msgs/msg/JointState"
-"""The ROS 2 type this module encodes."""
+"""The ROS 2 type this module encodes and decodes."""
+
+TF_MESSAGE_TYPE = "tf2_msgs/msg/TFMessage"
+POSE_STAMPED_TYPE = "geometry_msgs/msg/PoseStamped"
+WRENCH_STAMPED_TYPE = "geometry_msgs/msg/WrenchStamped"
 
 NS_PER_S = 1_000_000_000
 _INT32_MAX = 2**31 - 1
@@ -145,6 +159,10 @@ def _build_layout(frame_id: str, names: Sequence[str], widths: tuple[int, int, i
     return _Layout(bytes(buf), (offsets[0], offsets[1], offsets[2]), widths)
 
 
+_cached_layout = functools.lru_cache(maxsize=64)(_build_layout)
+""":func:`_build_layout`, remembered: a recorder encodes the same layout block after block."""
+
+
 def _as_matrix(
     values: npt.ArrayLike | None, n_messages: int, n_joints: int, what: str
 ) -> FloatArray | None:
@@ -193,11 +211,39 @@ def encode_joint_states(
         InputError: The shapes do not agree, a stamp is out of range, or a name is not a
             NUL-free string.
     """
-    stamps = np.asarray(stamps_ns)
-    if stamps.ndim != 1:
-        raise InputError(f"stamps_ns must be one-dimensional, got shape {stamps.shape}")
-    if stamps.size and not np.issubdtype(stamps.dtype, np.integer):
-        raise InputError(f"stamps_ns must hold integer nanoseconds, got dtype {stamps.dtype}")
+    return split_rows(
+        encode_joint_states_block(stamps_ns, names, position, velocity, effort, frame_id)
+    )
+
+
+def encode_joint_states_block(
+    stamps_ns: npt.ArrayLike,
+    names: Sequence[str],
+    position: npt.ArrayLike,
+    velocity: npt.ArrayLike | None = None,
+    effort: npt.ArrayLike | None = None,
+    frame_id: str = "",
+) -> UInt8Array:
+    """:func:`encode_joint_states` as one (N, L) ``uint8`` array, a message per row.
+
+    Args:
+        stamps_ns: ``header.stamp`` of each message (N,), integer nanoseconds, in
+            [0, 2**31) seconds.
+        names: Joint names (J), the same for every message.
+        position: Joint positions (N, J), radians (metres for prismatic joints).
+        velocity: Joint velocities (N, J), rad/s, or None (or an (N, 0) array) for an empty
+            sequence.
+        effort: Joint efforts (N, J), N·m, or None (or an (N, 0) array) for an empty
+            sequence.
+        frame_id: ``header.frame_id`` of every message.
+
+    Returns:
+        The N payloads (rows of L bytes), byte-identical to ``mcap_ros2``'s serializer.
+
+    Raises:
+        InputError: As :func:`encode_joint_states`.
+    """
+    stamps = _stamp_vector(stamps_ns)
     names = tuple(names)
     n_messages, n_joints = int(stamps.shape[0]), len(names)
     pos = _as_matrix(position, n_messages, n_joints, "position")
@@ -211,25 +257,356 @@ def encode_joint_states(
         0 if vel is None else n_joints,
         0 if eff is None else n_joints,
     )
-    layout = _build_layout(frame_id, names, widths)
+    try:
+        layout = _cached_layout(frame_id, names, widths)
+    except TypeError:  # an unhashable name: let the uncached build report it
+        layout = _build_layout(frame_id, names, widths)
+    out = _filled(layout.template, n_messages)
     if n_messages == 0:
-        return []
+        return out
+    _put_stamps(out, 4, stamps)
+    for array, offset, width in zip(arrays, layout.data_offsets, widths, strict=True):
+        if array is not None and width:
+            out[:, offset : offset + 8 * width].view("<f8")[:] = array
+    return out
 
+
+def split_rows(block: UInt8Array) -> list[bytes]:
+    """The rows of an (N, L) ``uint8`` array as N ``bytes`` objects of L bytes."""
+    n_rows, length = block.shape
+    data = block.tobytes()
+    return [data[start : start + length] for start in range(0, n_rows * length, length)]
+
+
+# --------------------------------------------------------------------------- fixed layouts
+
+
+def _stamp_vector(stamps_ns: npt.ArrayLike) -> npt.NDArray[np.integer]:
+    """``stamps_ns`` as a one-dimensional integer array (not yet range-checked)."""
+    stamps = np.asarray(stamps_ns)
+    if stamps.ndim != 1:
+        raise InputError(f"stamps_ns must be one-dimensional, got shape {stamps.shape}")
+    if stamps.size and not np.issubdtype(stamps.dtype, np.integer):
+        raise InputError(f"stamps_ns must hold integer nanoseconds, got dtype {stamps.dtype}")
+    return stamps
+
+
+def _split_stamps(stamps: npt.NDArray[np.integer]) -> tuple[Int64Array, Int64Array]:
+    """Integer nanoseconds (N,) as ``builtin_interfaces/Time`` (sec, nanosec) columns.
+
+    Raises:
+        InputError: A stamp is outside [0, 2**31) seconds.
+    """
     stamps64 = stamps.astype(np.int64)
     if stamps64.min() < 0 or stamps64.max() > _INT32_MAX * NS_PER_S + NS_PER_S - 1:
         raise InputError("stamps_ns must lie in [0, 2**31) seconds")
     sec, nanosec = np.divmod(stamps64, NS_PER_S)
+    return sec, nanosec
 
-    length = len(layout.template)
-    out = np.empty((n_messages, length), dtype=np.uint8)
-    out[:] = np.frombuffer(layout.template, dtype=np.uint8)
-    out[:, 4:8].view("<i4")[:, 0] = sec
-    out[:, 8:12].view("<u4")[:, 0] = nanosec
-    for array, offset, width in zip(arrays, layout.data_offsets, widths, strict=True):
-        if array is not None and width:
-            out[:, offset : offset + 8 * width].view("<f8")[:] = array
-    data = out.tobytes()
-    return [data[start : start + length] for start in range(0, n_messages * length, length)]
+
+def _filled(template: bytes, n_messages: int) -> UInt8Array:
+    """An (N, L) array with ``template`` (L bytes) in every row."""
+    out = np.empty((n_messages, len(template)), dtype=np.uint8)
+    out[:] = np.frombuffer(template, dtype=np.uint8)
+    return out
+
+
+def _put_stamps(out: UInt8Array, offset: int, stamps: npt.NDArray[np.integer]) -> None:
+    """Write a ``builtin_interfaces/Time`` (int32 sec, uint32 nanosec) at ``offset`` of each row.
+
+    Raises:
+        InputError: A stamp is outside [0, 2**31) seconds.
+    """
+    sec, nanosec = _split_stamps(stamps)
+    out[:, offset : offset + 4].view("<i4")[:, 0] = sec
+    out[:, offset + 4 : offset + 8].view("<u4")[:, 0] = nanosec
+
+
+class _Template:
+    """Builds one little-endian CDR message, recording where the per-message values go.
+
+    Offsets count from the start of the payload (CDR header included); alignment counts
+    from the byte after the header, as in ``mcap_ros2``'s writer.
+    """
+
+    def __init__(self) -> None:
+        self.buf = bytearray(_HEADER_LE)
+        self.stamps: list[int] = []
+        self.floats: list[int] = []
+
+    def _align(self, size: int) -> None:
+        self.buf.extend(bytes(-(len(self.buf) - 4) % size))
+
+    def uint32(self, value: int) -> None:
+        """Append a constant uint32."""
+        self._align(4)
+        self.buf.extend(struct.pack("<I", value))
+
+    def string(self, data: bytes) -> None:
+        """Append a constant string (uint32 length counting the NUL, the bytes, a NUL)."""
+        self.uint32(len(data) + 1)
+        self.buf.extend(data)
+        self.buf.append(0)
+
+    def stamp(self) -> None:
+        """Append a per-message ``builtin_interfaces/Time``."""
+        self._align(4)
+        self.stamps.append(len(self.buf))
+        self.buf.extend(bytes(8))
+
+    def float64s(self, count: int) -> None:
+        """Append ``count`` consecutive per-message float64."""
+        self._align(8)
+        self.floats.extend(range(len(self.buf), len(self.buf) + 8 * count, 8))
+        self.buf.extend(bytes(8 * count))
+
+    def layout(self) -> _FixedLayout:
+        """The finished layout."""
+        return _FixedLayout(
+            bytes(self.buf),
+            np.array([(offset - 4) // 4 for offset in self.stamps], dtype=np.intp),
+            np.array([(offset - 4) // 8 for offset in self.floats], dtype=np.intp),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class _FixedLayout:
+    """A message whose only per-message values are stamps and float64s.
+
+    Attributes:
+        template: The message with zero stamps and floats, CDR header included.
+        sec_words: Index of each stamp's ``sec`` among the uint32 words after the CDR
+            header (its ``nanosec`` is the next word).
+        float_words: Index of each float64, in input order, among the 8-byte words after
+            the CDR header (each one is 8-aligned there).
+    """
+
+    template: bytes
+    sec_words: npt.NDArray[np.intp]
+    float_words: npt.NDArray[np.intp]
+
+    def fill(self, stamps: npt.NDArray[np.integer], floats: FloatArray) -> UInt8Array:
+        """Messages (N, L) with every stamp of message n = ``stamps[n]``, floats (N, K).
+
+        Raises:
+            InputError: A stamp is outside [0, 2**31) seconds.
+        """
+        out = _filled(self.template, int(stamps.shape[0]))
+        if out.shape[0] == 0:
+            return out
+        sec, nanosec = _split_stamps(stamps)
+        body = out[:, 4:]
+        words = body[:, : 4 * (body.shape[1] // 4)].view("<u4")
+        words[:, self.sec_words] = sec.astype(np.uint32)[:, None]
+        words[:, self.sec_words + 1] = nanosec.astype(np.uint32)[:, None]
+        body[:, : 8 * (body.shape[1] // 8)].view("<f8")[:, self.float_words] = floats
+        return out
+
+
+def _frame_names(names: Sequence[str], what: str) -> tuple[str, ...]:
+    """``names`` as a tuple of NUL-free strings."""
+    result = tuple(names)
+    for k, name in enumerate(result):
+        _check_text(name, f"{what} {k}")
+    return result
+
+
+@functools.lru_cache(maxsize=64)
+def _tf_layout(parents: tuple[str, ...], children: tuple[str, ...]) -> _FixedLayout:
+    """TFMessage layout: per transform a stamp and 7 floats (translation xyz, rotation xyzw)."""
+    template = _Template()
+    template.uint32(len(parents))
+    for parent, child in zip(parents, children, strict=True):
+        template.stamp()
+        template.string(parent.encode("utf-8"))
+        template.string(child.encode("utf-8"))
+        template.float64s(7)
+    return template.layout()
+
+
+@functools.lru_cache(maxsize=64)
+def _stamped_layout(frame_id: str, n_floats: int) -> _FixedLayout:
+    """Layout of a std_msgs/Header followed by ``n_floats`` float64 (PoseStamped, ...)."""
+    template = _Template()
+    template.stamp()
+    template.string(frame_id.encode("utf-8"))
+    template.float64s(n_floats)
+    return template.layout()
+
+
+def _float_array(values: npt.ArrayLike, shape: tuple[int, ...], what: str) -> FloatArray:
+    """``values`` as a float64 array of exactly ``shape``."""
+    try:
+        array = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{what} is not a numeric array: {exc}") from None
+    if array.shape != shape:
+        raise InputError(f"{what} has shape {array.shape}, expected {shape}")
+    return array
+
+
+def encode_tf_messages(
+    stamps_ns: npt.ArrayLike,
+    parent_frames: Sequence[str],
+    child_frames: Sequence[str],
+    translation_m: npt.ArrayLike,
+    rotation_xyzw: npt.ArrayLike,
+) -> list[bytes]:
+    """Serialise a batch of ``tf2_msgs/msg/TFMessage`` to CDR (little-endian, with header).
+
+    Message n holds J ``geometry_msgs/TransformStamped``; transform j has
+    ``header.stamp = stamps_ns[n]``, ``header.frame_id = parent_frames[j]``,
+    ``child_frame_id = child_frames[j]`` and the transform ``translation_m[n, j]``,
+    ``rotation_xyzw[n, j]``.
+
+    Args:
+        stamps_ns: Stamps (N,), integer nanoseconds, in [0, 2**31) seconds.
+        parent_frames: Parent frame of each transform (J).
+        child_frames: Child frame of each transform (J).
+        translation_m: Translations (N, J, 3), metres.
+        rotation_xyzw: Rotations as quaternions (x, y, z, w) (N, J, 4), unit-free.
+
+    Returns:
+        N payloads, byte-identical to what ``mcap_ros2``'s serializer produces.
+
+    Raises:
+        InputError: The shapes do not agree, a stamp is out of range, or a frame name is
+            not a NUL-free string.
+    """
+    return split_rows(
+        encode_tf_messages_block(
+            stamps_ns, parent_frames, child_frames, translation_m, rotation_xyzw
+        )
+    )
+
+
+def encode_tf_messages_block(
+    stamps_ns: npt.ArrayLike,
+    parent_frames: Sequence[str],
+    child_frames: Sequence[str],
+    translation_m: npt.ArrayLike,
+    rotation_xyzw: npt.ArrayLike,
+) -> UInt8Array:
+    """:func:`encode_tf_messages` as one (N, L) ``uint8`` array, a message per row.
+
+    Raises:
+        InputError: As :func:`encode_tf_messages`.
+    """
+    stamps = _stamp_vector(stamps_ns)
+    parents = _frame_names(parent_frames, "parent frame")
+    children = _frame_names(child_frames, "child frame")
+    if len(parents) != len(children):
+        raise InputError(
+            f"{len(parents)} parent frames but {len(children)} child frames (one per transform)"
+        )
+    n_messages, n_transforms = int(stamps.shape[0]), len(parents)
+    translation = _float_array(translation_m, (n_messages, n_transforms, 3), "translation_m")
+    rotation = _float_array(rotation_xyzw, (n_messages, n_transforms, 4), "rotation_xyzw")
+    floats = np.concatenate((translation, rotation), axis=2).reshape(n_messages, 7 * n_transforms)
+    return _tf_layout(parents, children).fill(stamps, floats)
+
+
+def _stamped_block(
+    stamps_ns: npt.ArrayLike,
+    frame_id: str,
+    vectors: tuple[npt.ArrayLike, npt.ArrayLike],
+    names: tuple[str, str],
+    widths: tuple[int, int],
+) -> UInt8Array:
+    """Messages of a header and two float64 vectors (PoseStamped, WrenchStamped) (N, L)."""
+    stamps = _stamp_vector(stamps_ns)
+    _check_text(frame_id, "frame_id")
+    n_messages = int(stamps.shape[0])
+    first = _float_array(vectors[0], (n_messages, widths[0]), names[0])
+    second = _float_array(vectors[1], (n_messages, widths[1]), names[1])
+    layout = _stamped_layout(frame_id, widths[0] + widths[1])
+    return layout.fill(stamps, np.concatenate((first, second), axis=1))
+
+
+def encode_pose_stamped(
+    stamps_ns: npt.ArrayLike,
+    frame_id: str,
+    position_m: npt.ArrayLike,
+    orientation_xyzw: npt.ArrayLike,
+) -> list[bytes]:
+    """Serialise a batch of ``geometry_msgs/msg/PoseStamped`` to CDR (little-endian).
+
+    Args:
+        stamps_ns: ``header.stamp`` of each message (N,), integer nanoseconds, in
+            [0, 2**31) seconds.
+        frame_id: ``header.frame_id`` of every message.
+        position_m: Positions (N, 3), metres.
+        orientation_xyzw: Orientations as quaternions (x, y, z, w) (N, 4), unit-free.
+
+    Returns:
+        N payloads, byte-identical to what ``mcap_ros2``'s serializer produces.
+
+    Raises:
+        InputError: The shapes do not agree, a stamp is out of range, or ``frame_id`` is
+            not a NUL-free string.
+    """
+    return split_rows(encode_pose_stamped_block(stamps_ns, frame_id, position_m, orientation_xyzw))
+
+
+def encode_pose_stamped_block(
+    stamps_ns: npt.ArrayLike,
+    frame_id: str,
+    position_m: npt.ArrayLike,
+    orientation_xyzw: npt.ArrayLike,
+) -> UInt8Array:
+    """:func:`encode_pose_stamped` as one (N, L) ``uint8`` array, a message per row.
+
+    Raises:
+        InputError: As :func:`encode_pose_stamped`.
+    """
+    return _stamped_block(
+        stamps_ns,
+        frame_id,
+        (position_m, orientation_xyzw),
+        ("position_m", "orientation_xyzw"),
+        (3, 4),
+    )
+
+
+def encode_wrench_stamped(
+    stamps_ns: npt.ArrayLike,
+    frame_id: str,
+    force_n: npt.ArrayLike,
+    torque_nm: npt.ArrayLike,
+) -> list[bytes]:
+    """Serialise a batch of ``geometry_msgs/msg/WrenchStamped`` to CDR (little-endian).
+
+    Args:
+        stamps_ns: ``header.stamp`` of each message (N,), integer nanoseconds, in
+            [0, 2**31) seconds.
+        frame_id: ``header.frame_id`` of every message.
+        force_n: Forces (N, 3), newtons.
+        torque_nm: Torques (N, 3), N·m.
+
+    Returns:
+        N payloads, byte-identical to what ``mcap_ros2``'s serializer produces.
+
+    Raises:
+        InputError: The shapes do not agree, a stamp is out of range, or ``frame_id`` is
+            not a NUL-free string.
+    """
+    return split_rows(encode_wrench_stamped_block(stamps_ns, frame_id, force_n, torque_nm))
+
+
+def encode_wrench_stamped_block(
+    stamps_ns: npt.ArrayLike,
+    frame_id: str,
+    force_n: npt.ArrayLike,
+    torque_nm: npt.ArrayLike,
+) -> UInt8Array:
+    """:func:`encode_wrench_stamped` as one (N, L) ``uint8`` array, a message per row.
+
+    Raises:
+        InputError: As :func:`encode_wrench_stamped`.
+    """
+    return _stamped_block(
+        stamps_ns, frame_id, (force_n, torque_nm), ("force_n", "torque_nm"), (3, 3)
+    )
 
 
 class _Parsed:
@@ -422,7 +799,7 @@ def decode_joint_states(payloads: Sequence[Payload]) -> JointStateBatch:
         if parsed.names != first.names:
             raise RecordingFormatError(
                 f"joint names change between messages (message 0 has {len(first.names)}, "
-                f"message {index} has {len(parsed.names)}: {', '.join(parsed.names)[:200]})"
+                f"message {index} has {len(parsed.names)}: {list(parsed.names)!r:.200})"
             )
         if parsed.frame_id != first.frame_id:
             raise RecordingFormatError(

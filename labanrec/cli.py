@@ -154,6 +154,76 @@ def info(file: Path, topic: str) -> None:
 
 
 @cli.command()
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Annotated MCAP to write (default: FILE's stem + .annotated.mcap).",
+)
+@click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
+@click.option(
+    "--joints",
+    help="Seven comma-separated names of joints 1..7 (else matched "
+    "by name: panda_jointN, fr3_jointN).",
+)
+@click.option("--expect", help="Expression to check against (default: the recording's own).")
+@click.option(
+    "--thresholds",
+    "thresholds_file",
+    type=click.Path(path_type=Path),
+    help="TOML or JSON file overriding entries of the threshold table.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the whole report as JSON.")
+@click.option("--no-write", is_flag=True, help="Only report; write no annotated file.")
+@click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+def annotate(
+    file: Path,
+    output: Path | None,
+    topic: str,
+    joints: str | None,
+    expect: str | None,
+    thresholds_file: Path | None,
+    as_json: bool,
+    no_write: bool,
+    force: bool,
+) -> None:
+    """Measure Laban Effort and Shape in FILE, label them and check the expression.
+
+    Exit 0 when the labels match the expected expression (or nothing is expected),
+    1 when they do not, 2 when FILE is unusable.
+    """
+    import json
+
+    from labanrec.annotate import annotate as run_annotate
+    from labanrec.annotate import format_annotation
+    from labanrec.annotation_file import default_output, write_annotated
+    from labanrec.errors import InputError
+    from labanrec.expressions import get_expression
+    from labanrec.thresholds import DEFAULT_THRESHOLDS, load_thresholds
+
+    table = load_thresholds(thresholds_file) if thresholds_file else DEFAULT_THRESHOLDS
+    expected = get_expression(expect) if expect else None
+    names = [n.strip() for n in joints.split(",")] if joints else None
+    target = output or default_output(file)
+    if not no_write and target.exists() and not force:
+        raise InputError("exists (use --force to overwrite, or -o)", path=target)
+    result = run_annotate(file, thresholds=table, topic=topic, joints=names, expect=expected)
+    if not no_write:
+        write_annotated(file, result, target, force=force)
+    if as_json:
+        report = result.as_dict()
+        report["output"] = None if no_write else str(target)
+        click.echo(json.dumps(report, indent=2, sort_keys=True))
+    else:
+        click.echo(format_annotation(result))
+        if not no_write:
+            click.echo(f"wrote {target}")
+    if result.passed is False:
+        sys.exit(1)
+
+
+@cli.command()
 @click.option(
     "-o",
     "--output",
@@ -167,12 +237,12 @@ def info(file: Path, topic: str) -> None:
 @click.option("--force", is_flag=True, help="Overwrite files already in the folder.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def demo(output_dir: Path, seed: int, force: bool, quiet: bool) -> None:
-    """The main job on the embedded default: record all six expressions into a folder."""
+    """The main job on the embedded default: record and annotate the six expressions."""
     from labanrec.demo import format_demo, run_demo
 
     rows = run_demo(output_dir, seed=seed, force=force, progress=not quiet)
     click.echo(format_demo(rows))
-    if any(row.report.violations for row in rows):
+    if not all(row.ok for row in rows):
         sys.exit(1)
 
 

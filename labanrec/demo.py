@@ -1,8 +1,9 @@
 """``labanrec demo``: the main job on the embedded default (simulation, a local folder).
 
-For now it records the paper's six expressions into a folder, reads each file back and
-checks it against the teaching protocol and the limits (:mod:`labanrec.checks`), and
-prints one summary table.
+It records the paper's six expressions into a folder, reads each file back and checks
+it against the teaching protocol and the limits (:mod:`labanrec.checks`), annotates it
+(:mod:`labanrec.annotate`: the Laban labels, checked against the expression, written to
+``<name>.annotated.mcap``), and prints one summary table.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from pathlib import Path
 
 import click
 
+from labanrec.annotate import Annotation, annotate
+from labanrec.annotation_file import default_output, write_annotated
 from labanrec.checks import TeachingReport, check_recording
 from labanrec.errors import InputError, OutputExistsError
 from labanrec.expressions import BUILTIN_EXPRESSIONS
@@ -25,6 +28,11 @@ class DemoRow:
     name: str
     result: RecordResult
     report: TeachingReport
+    annotation: Annotation
+
+    @property
+    def ok(self) -> bool:
+        return not self.report.violations and bool(self.annotation.passed)
 
 
 def record_all(
@@ -71,18 +79,32 @@ def run_demo(
     Raises:
         OutputExistsError: a file exists and ``force`` is False (checked before any work).
     """
+    output_dir = Path(output_dir)
+    if not force:
+        for name in BUILTIN_EXPRESSIONS:
+            target = default_output(output_dir / f"{name}.mcap")
+            if target.exists():
+                raise OutputExistsError(
+                    "exists (use --force to overwrite, or -o for another folder)", path=target
+                )
     results = record_all(output_dir, seed=seed, force=force, progress=progress)
-    rows = [DemoRow(r.path.stem, r, check_recording(r.path)) for r in results]
+    rows = []
+    for r in results:
+        if progress:
+            click.echo(f"annotating {r.path.stem} ...", err=True)
+        annotation = annotate(r.path)
+        write_annotated(r.path, annotation, default_output(r.path), force=force)
+        rows.append(DemoRow(r.path.stem, r, check_recording(r.path), annotation))
     return rows
 
 
 def format_demo(rows: list[DemoRow]) -> str:
-    """The demo's summary table."""
+    """The demo's summary table: the recording checks, then the Laban labels."""
     header = (
         f"{'expression':<21} {'time s':>6} {'msgs':>6} {'rtf':>5} "
         f"{'waypoint err mm (A B C A)':>26} {'j7 deg':>6} {'|v|/max':>7} {'check':>6}"
     )
-    lines = [header, "-" * len(header)]
+    lines = ["Recordings", header, "-" * len(header)]
     for row in rows:
         r, rep = row.result, row.report
         errors = " ".join(f"{e * 1000:5.1f}" for e in rep.waypoint_errors_m)
@@ -92,6 +114,19 @@ def format_demo(rows: list[DemoRow]) -> str:
             f"{'ok' if not rep.violations else 'FAIL':>6}"
         )
         lines.extend(f"    ! {v}" for v in rep.violations)
+    header = (
+        f"{'expression':<21} {'Time':<10} {'Flow':<6} {'Space':<9} {'Weight':<7} "
+        f"{'Shape Form':<11} {'Quality':<11} {'Directional':<11} {'check':>6}"
+    )
+    lines += ["", "Laban labels (labanrec annotate)", header, "-" * len(header)]
+    for row in rows:
+        v = row.annotation.label_values()
+        lines.append(
+            f"{row.name:<21} {v['time']:<10} {v['flow']:<6} {v['space']:<9} {v['weight']:<7} "
+            f"{v['shape_form']:<11} {v['shape_quality']:<11} {v['directional']:<11} "
+            f"{'ok' if row.annotation.passed else 'FAIL':>6}"
+        )
+        lines.extend(f"    ! {violation}" for violation in row.annotation.violations)
     if rows:
         folder = rows[0].result.path.parent
         lines.append("")

@@ -8,36 +8,67 @@ Metadata records store every value JSON-encoded (see ``schemas/README.md``).
 
 The writer writes to a hidden temporary file next to the output and moves it into place
 only when the recording is finished, so the output path never holds a partial file.
+
+High-rate topics are written in batches: :class:`_BulkWriter` extends mcap's ``Writer``
+with ``add_messages``, which appends a whole batch of Message records to the open chunk
+with a few numpy operations instead of one Python record build per message. It updates
+the same state ``Writer.add_message`` does (chunk times, message indexes, statistics) and
+closes chunks after the same message, so the file is byte-for-byte the one that calling
+``add_message`` per message would give. Full chunks are compressed and written by one
+worker thread, in order, while the caller goes on (zstd releases the GIL); everything else
+that reaches the file waits for it. It relies on mcap's private writer state, which it
+checks when a writer is made (a clear RuntimeError if mcap changed it; mcap is pinned to
+``>=1.2,<2``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import secrets
 import struct
+import zlib
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, Literal, TypeVar
+from typing import IO, TYPE_CHECKING, Any, Literal, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 import zstandard
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import McapReader, make_reader
-from mcap.records import Channel, Metadata, Schema
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    MessageIndex,
+    Metadata,
+    Schema,
+    Statistics,
+)
 from mcap.summary import Summary
-from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, CompressionType, Writer
+from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, CompressionType, IndexType, Writer
 from mcap_ros2._dynamic import EncoderFunction, serialize_dynamic
 
 from labanrec import cdr, ros2msg
 from labanrec.cdr import JointStateBatch
 from labanrec.errors import InputError, OutputExistsError, RecordingFormatError
 
+if TYPE_CHECKING:
+    from mcap._chunk_builder import ChunkBuilder
+
 Int64Array = npt.NDArray[np.int64]
+UInt8Array = npt.NDArray[np.uint8]
+UInt64Array = npt.NDArray[np.uint64]
+UInt32Array = npt.NDArray[np.uint32]
 T = TypeVar("T")
 
 PROFILE = "ros2"
@@ -46,6 +77,9 @@ CDR_MESSAGE_ENCODING = "cdr"
 JSON_SCHEMA_ENCODING = "jsonschema"
 JSON_MESSAGE_ENCODING = "json"
 JOINT_STATE_TYPE = cdr.TYPE_NAME
+TF_MESSAGE_TYPE = cdr.TF_MESSAGE_TYPE
+POSE_STAMPED_TYPE = cdr.POSE_STAMPED_TYPE
+WRENCH_STAMPED_TYPE = cdr.WRENCH_STAMPED_TYPE
 
 _UINT64_MAX = 2**64 - 1
 _INFINITE = "    sec: 2147483647\n    nsec: 4294967295\n"
@@ -138,6 +172,411 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+# ---------------------------------------------------------------------- bulk writing
+
+_MESSAGE_PREFIX = 31
+"""Bytes of a Message record before its data: opcode (1), record length (8), channel id
+(2), sequence (4), log time (8), publish time (8)."""
+
+_MAX_PENDING_CHUNKS = 2
+"""Closed chunks that may wait for the worker thread before the writer waits for it."""
+
+_WRITER_METHODS = ("_Writer__finalize_chunk", "_Writer__maybe_finalize_chunk")
+"""Private methods of ``mcap.writer.Writer``: :class:`_BulkWriter` overrides the first, which
+mcap's own code reaches through the second and ``finish``."""
+
+_WRITER_STATE = (
+    "_Writer__statistics",
+    "_Writer__chunk_builder",
+    "_Writer__chunk_size",
+    "_Writer__chunk_indices",
+    "_Writer__stream",
+    "_Writer__index_types",
+    "_Writer__compression",
+    "_Writer__enable_crcs",
+    "_Writer__enable_data_crcs",
+    "_Writer__data_section_crc",
+)
+"""The private members of ``mcap.writer.Writer`` that :class:`_BulkWriter` uses."""
+
+_CHUNK_STATE = (
+    "record_writer",
+    "message_indices",
+    "num_messages",
+    "message_start_time",
+    "message_end_time",
+    "end",
+    "reset",
+)
+_STATISTICS_STATE = (
+    "message_count",
+    "channel_message_counts",
+    "message_start_time",
+    "message_end_time",
+    "chunk_count",
+)
+
+
+def _mcap_version() -> str:
+    try:
+        return importlib_metadata.version("mcap")
+    except importlib_metadata.PackageNotFoundError:
+        return "(unknown version)"
+
+
+def _require_writer_internals(writer: Writer) -> None:
+    """Check that ``writer`` (just made) has the private state :class:`_BulkWriter` uses.
+
+    Raises:
+        RuntimeError: The installed ``mcap`` lays out its writer differently.
+    """
+    missing = [f"{name}()" for name in _WRITER_METHODS if name not in vars(Writer)]
+    missing += [name for name in _WRITER_STATE if not hasattr(writer, name)]
+    chunks = getattr(writer, "_Writer__chunk_builder", None)
+    if chunks is not None:
+        missing += [f"ChunkBuilder.{n}" for n in _CHUNK_STATE if not hasattr(chunks, n)]
+        builder = getattr(chunks, "record_writer", None)
+        if builder is not None and not (hasattr(builder, "count") and hasattr(builder, "write")):
+            missing.append("RecordBuilder.count/write")
+        if not isinstance(getattr(chunks, "message_indices", {}), dict):
+            missing.append("ChunkBuilder.message_indices as a dict")
+    elif "_Writer__chunk_builder" not in missing:
+        missing.append("a chunk builder (chunking must be on)")
+    statistics = getattr(writer, "_Writer__statistics", None)
+    if statistics is not None:
+        missing += [f"Statistics.{n}" for n in _STATISTICS_STATE if not hasattr(statistics, n)]
+    if getattr(writer, "_Writer__compression", CompressionType.ZSTD) != CompressionType.ZSTD:
+        missing.append("zstd compression")
+    if missing:
+        raise RuntimeError(
+            f"labanrec's batch MCAP writer does not support the installed mcap "
+            f"{_mcap_version()}: its Writer lacks {', '.join(missing)}; "
+            "install a supported version: pip install 'mcap>=1.2,<2'"
+        )
+
+
+class _IndexEntries(MessageIndex):
+    """A MessageIndex that holds batches of entries as numpy arrays and packs them at once.
+
+    ``records`` stays usable as mcap's list of (log time, offset) pairs (mcap's
+    ``ChunkBuilder.add_message`` appends to it); a batch first moves those into ``parts``,
+    so the entries keep the order in which the messages were added.
+    """
+
+    def __init__(self, channel_id: int, records: list[tuple[int, int]]) -> None:
+        super().__init__(channel_id=channel_id, records=records)
+        self.parts: list[tuple[UInt64Array, Int64Array]] = []
+
+    def _take_records(self) -> None:
+        if self.records:
+            entries = np.array(self.records, dtype=np.uint64).reshape(-1, 2)
+            self.parts.append((entries[:, 0], entries[:, 1].astype(np.int64)))
+            self.records.clear()
+
+    def extend(self, log_times: UInt64Array, offsets: Int64Array) -> None:
+        """Append entries: log times (N,) ns and chunk offsets (N,) bytes."""
+        self._take_records()
+        self.parts.append((log_times, offsets))
+
+    def write(self, stream: RecordBuilder) -> None:
+        """Append the MESSAGE_INDEX record: channel id, then (log time, offset) pairs."""
+        self._take_records()
+        entries = np.empty((sum(len(t) for t, _ in self.parts), 2), dtype="<u8")
+        row = 0
+        for times, offsets in self.parts:
+            entries[row : row + len(times), 0] = times
+            entries[row : row + len(times), 1] = offsets
+            row += len(times)
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(entries.nbytes)
+        stream.write(entries.tobytes())
+        stream.finish_record()  # type: ignore[no-untyped-call]
+
+
+def _message_records(
+    channel_id: int,
+    log_times: UInt64Array,
+    sequences: UInt32Array,
+    payloads: Sequence[bytes] | UInt8Array,
+) -> tuple[memoryview, Int64Array, Int64Array]:
+    """Message records (publish time = log time) laid end to end, and where each one lies.
+
+    Args:
+        channel_id: The channel.
+        log_times: Log times (N,), nanoseconds.
+        sequences: Sequence numbers (N,).
+        payloads: N payloads, or an (N, L) ``uint8`` array of N payloads of L bytes.
+
+    Returns:
+        The records, and each record's start and end offset in them (N,), bytes.
+    """
+    n_messages = int(log_times.shape[0])
+    block = payloads if isinstance(payloads, np.ndarray) else None
+    if block is not None:
+        length = int(block.shape[1])
+        size = _MESSAGE_PREFIX + length
+        starts = np.arange(0, n_messages * size, size, dtype=np.int64)
+        ends = starts + size
+        lengths: Int64Array | int = size - 9
+    else:
+        length = 0
+        sizes = np.fromiter(map(len, payloads), np.int64, count=n_messages) + _MESSAGE_PREFIX
+        ends = np.cumsum(sizes)
+        starts = ends - sizes
+        lengths = sizes - 9
+    out = np.empty((n_messages, _MESSAGE_PREFIX + length), dtype=np.uint8)
+    out[:, 0] = int(Opcode.MESSAGE)
+    out[:, 1:9].view("<u8")[:, 0] = lengths
+    out[:, 9:11].view("<u2")[:, 0] = channel_id
+    out[:, 11:15].view("<u4")[:, 0] = sequences
+    out[:, 15:23].view("<u8")[:, 0] = log_times
+    out[:, 23:31].view("<u8")[:, 0] = log_times
+    if block is not None:
+        out[:, _MESSAGE_PREFIX:] = block
+        return out.reshape(-1).data, starts, ends
+    prefixes = cdr.split_rows(out)
+    parts = [part for pair in zip(prefixes, payloads, strict=True) for part in pair]
+    return memoryview(b"".join(parts)), starts, ends
+
+
+class _BulkWriter(Writer):
+    """mcap's chunked, zstd-compressed ``Writer``, with batches and a chunk-writing thread.
+
+    :meth:`add_messages` adds a batch of messages at once. A full chunk is compressed,
+    checksummed and written by one worker thread (zstd and crc32 release the GIL, so this
+    overlaps the caller's work), in order; the caller waits for it only when
+    ``_MAX_PENDING_CHUNKS`` chunks are queued and before anything else reaches the file
+    (metadata, attachments, ``flush``, ``finish``). The bytes written are exactly those of
+    mcap's ``Writer`` for the same calls.
+
+    Args:
+        output: The stream to write to.
+        chunk_size: Uncompressed size past which a chunk is closed, bytes.
+
+    Raises:
+        RuntimeError: The installed mcap's writer lacks the private state used here.
+    """
+
+    # mcap's private Writer state used here (checked by _require_writer_internals)
+    _Writer__statistics: Statistics
+    _Writer__chunk_builder: ChunkBuilder  # never None: chunking is required
+    _Writer__chunk_size: int
+    _Writer__chunk_indices: list[ChunkIndex]
+    _Writer__stream: IO[bytes]
+    _Writer__index_types: IndexType
+    _Writer__enable_crcs: bool
+    _Writer__enable_data_crcs: bool
+    _Writer__data_section_crc: int
+
+    def __init__(self, output: IO[bytes], *, chunk_size: int) -> None:
+        super().__init__(
+            output,
+            chunk_size=chunk_size,
+            compression=CompressionType.ZSTD,
+            enable_crcs=True,
+            enable_data_crcs=True,
+        )
+        _require_writer_internals(self)
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="labanrec-mcap")
+        self._pending: deque[Future[None]] = deque()
+        self._failed = False
+
+    # -------------------------------------------------------------- batches
+
+    def add_messages(
+        self,
+        channel_id: int,
+        log_times: UInt64Array,
+        sequences: UInt32Array,
+        payloads: Sequence[bytes] | UInt8Array,
+    ) -> None:
+        """Add N messages to the open chunk(s), with publish time = log time.
+
+        The result is exactly what N calls of ``add_message`` give: the same records and
+        message index entries, the same chunk boundaries (a chunk is closed after the
+        message that takes it past ``chunk_size``) and the same statistics.
+
+        Args:
+            channel_id: A registered channel.
+            log_times: Log (and publish) times (N,), nanoseconds.
+            sequences: Sequence numbers (N,).
+            payloads: N payloads, or an (N, L) ``uint8`` array of N payloads of L bytes.
+        """
+        n_messages = int(log_times.shape[0])
+        if n_messages == 0:
+            return
+        records, starts, ends = _message_records(channel_id, log_times, sequences, payloads)
+        statistics = self._Writer__statistics
+        t_min, t_max = int(log_times.min()), int(log_times.max())
+        if statistics.message_count == 0:
+            statistics.message_start_time = t_min
+        else:
+            statistics.message_start_time = min(statistics.message_start_time, t_min)
+        statistics.message_end_time = max(statistics.message_end_time, t_max)
+        statistics.channel_message_counts[channel_id] += n_messages
+        statistics.message_count += n_messages
+
+        limit = self._Writer__chunk_size
+        chunks = self._Writer__chunk_builder
+        first = 0
+        while first < n_messages:
+            skip = int(starts[first])
+            shift = int(chunks.count) - skip  # chunk offset = batch offset + shift
+            # Writer.add_message closes the chunk after the first message ending past the limit
+            over = max(int(np.searchsorted(ends, limit - shift, side="right")), first)
+            stop = min(over + 1, n_messages)
+            times = log_times[first:stop]
+            if first == 0 and stop == n_messages:
+                low, high = t_min, t_max
+            else:
+                low, high = int(times.min()), int(times.max())
+            if chunks.num_messages == 0:
+                chunks.message_start_time = low
+            else:
+                chunks.message_start_time = min(chunks.message_start_time, low)
+            chunks.message_end_time = max(chunks.message_end_time, high)
+            index = chunks.message_indices.get(channel_id)
+            if not isinstance(index, _IndexEntries):
+                index = _IndexEntries(channel_id, [] if index is None else index.records)
+                chunks.message_indices[channel_id] = index
+            index.extend(times, starts[first:stop] + shift)
+            chunks.num_messages += stop - first
+            chunks.record_writer.write(records[skip : int(ends[stop - 1])])
+            if over < n_messages:
+                self._Writer__finalize_chunk()
+            first = stop
+
+    # -------------------------------------------------------------- chunks
+
+    def _Writer__finalize_chunk(self) -> None:
+        """Close the open chunk (if it holds messages) and queue it for the worker.
+
+        This overrides mcap's private ``Writer.__finalize_chunk``, which every caller
+        inside ``Writer`` reaches through this name.
+        """
+        chunks = self._Writer__chunk_builder
+        if chunks.num_messages == 0:
+            return
+        while len(self._pending) >= _MAX_PENDING_CHUNKS:
+            self._pending[0].result()  # (popped only once done: an interrupt keeps it queued)
+            self._pending.popleft()
+        self._Writer__statistics.chunk_count += 1
+        data = chunks.end()  # type: ignore[no-untyped-call]
+        job = (data, chunks.message_start_time, chunks.message_end_time)
+        indexes = list(chunks.message_indices.items())
+        chunks.reset()  # type: ignore[no-untyped-call]
+        self._pending.append(self._pool.submit(self._write_chunk, *job, indexes))
+
+    def _write_chunk(
+        self, data: bytes, start_time: int, end_time: int, indexes: list[tuple[int, MessageIndex]]
+    ) -> None:
+        """On the worker: compress one chunk; write it and its message indexes to the file.
+
+        Args:
+            data: The uncompressed chunk records.
+            start_time: Earliest log time in the chunk, ns.
+            end_time: Latest log time in the chunk, ns.
+            indexes: (channel id, message index) of each channel in the chunk, in order.
+        """
+        if self._failed:
+            return
+        try:
+            compressed = zstandard.compress(data)
+            chunk = Chunk(
+                compression="zstd",
+                data=compressed,
+                message_start_time=start_time,
+                message_end_time=end_time,
+                uncompressed_crc=zlib.crc32(data) if self._Writer__enable_crcs else 0,
+                uncompressed_size=len(data),
+            )
+            builder = RecordBuilder()
+            chunk.write(builder)
+            chunk_record = builder.end()  # type: ignore[no-untyped-call]
+            chunk_start = int(self._Writer__stream.tell())
+            self._emit(chunk_record)
+            index_start = chunk_start + len(chunk_record)
+            offsets: dict[int, int] = {}
+            if self._Writer__index_types & IndexType.MESSAGE:
+                for channel_id, index in indexes:
+                    offsets[channel_id] = index_start + builder.count
+                    index.write(builder)
+            index_records = builder.end()  # type: ignore[no-untyped-call]
+            self._emit(index_records)
+            self._Writer__chunk_indices.append(
+                ChunkIndex(
+                    message_start_time=start_time,
+                    message_end_time=end_time,
+                    chunk_start_offset=chunk_start,
+                    chunk_length=len(chunk_record),
+                    message_index_offsets=offsets,
+                    message_index_length=len(index_records),
+                    compression="zstd",
+                    compressed_size=len(compressed),
+                    uncompressed_size=len(data),
+                )
+            )
+        except BaseException:
+            self._failed = True
+            raise
+
+    def _emit(self, data: bytes) -> None:
+        """Write ``data`` to the file, adding it to the data section CRC."""
+        self._Writer__stream.write(data)
+        if self._Writer__enable_data_crcs:
+            crc = self._Writer__data_section_crc
+            self._Writer__data_section_crc = zlib.crc32(data, crc)
+
+    def _drain(self) -> None:
+        """Wait until every queued chunk is in the file (re-raising a worker's error)."""
+        while self._pending:
+            self._pending[0].result()
+            self._pending.popleft()
+
+    def discard(self) -> None:
+        """Stop: wait for the worker, ignoring its errors, and end the thread."""
+        while self._pending:
+            with contextlib.suppress(BaseException):
+                self._pending.popleft().result()
+        self._pool.shutdown(wait=True)
+
+    # -------------------------------------------------------------- file-level records
+
+    def add_attachment(
+        self, create_time: int, log_time: int, name: str, media_type: str, data: bytes
+    ) -> None:
+        """mcap's ``add_attachment``, once the queued chunks are written."""
+        self._drain()
+        super().add_attachment(create_time, log_time, name, media_type, data)
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """mcap's ``add_metadata``, once the queued chunks are written."""
+        self._drain()
+        super().add_metadata(name, data)
+
+    def flush(self) -> None:
+        """Close the open chunk, write everything queued and flush the stream."""
+        self._Writer__finalize_chunk()
+        self._drain()
+        super().flush()  # type: ignore[no-untyped-call]
+
+    def finish(self) -> None:
+        """Close the open chunk, write the queued chunks, then mcap's summary and footer."""
+        try:
+            self._Writer__finalize_chunk()
+            self._drain()
+            super().finish()  # type: ignore[no-untyped-call]
+        finally:
+            self.discard()
+
+
+@functools.lru_cache(maxsize=64)
+def _dynamic_encoder(type_name: str, definition: str) -> EncoderFunction:
+    """mcap_ros2's serializer for a type, built once per process (parsing takes ~0.1-1 ms)."""
+    return serialize_dynamic(type_name, definition)[type_name]
+
+
 class _ChannelInfo:
     __slots__ = ("channel_id", "message_encoding", "schema_id", "schema_name")
 
@@ -173,6 +612,8 @@ class RecordingWriter:
         OutputExistsError: ``path`` exists and ``force`` is false.
         InputError: ``path`` is a directory, or its folder does not exist, is not writable or
             the temporary file cannot be created.
+        RuntimeError: The installed ``mcap`` is not a version whose writer internals the
+            batch writer knows.
     """
 
     def __init__(self, path: Path | str, *, force: bool = False, chunk_size: int = 1 << 20) -> None:
@@ -182,13 +623,7 @@ class RecordingWriter:
         self._temp_path, self._file = self._create_temp()
         self._state: Literal["open", "finished", "aborted"] = "open"
         try:
-            self._writer = Writer(
-                self._file,
-                chunk_size=chunk_size,
-                compression=CompressionType.ZSTD,
-                enable_crcs=True,
-                enable_data_crcs=True,
-            )
+            self._writer = _BulkWriter(self._file, chunk_size=chunk_size)
             self._writer.start(profile=PROFILE, library=_library_identifier())
         except BaseException:
             self.abort()
@@ -334,6 +769,87 @@ class RecordingWriter:
         self._sequences[channel_id] = 0
         return channel_id
 
+    def raw_channel(
+        self,
+        topic: str,
+        message_encoding: str,
+        schema_name: str = "",
+        schema_encoding: str = "",
+        schema_data: bytes = b"",
+        metadata: Mapping[str, str] | None = None,
+    ) -> int:
+        """Register a channel exactly as given (for copying records from another file).
+
+        A channel with no schema name and no schema data is registered schemaless
+        (schema id 0), as the MCAP spec allows. Unlike :meth:`channel`, the same topic
+        may be registered more than once (as in the source file).
+        """
+        self._check_open()
+        schema_id = 0
+        if schema_name or schema_data:
+            schema_id = self._schema(schema_name, schema_encoding, bytes(schema_data))
+        channel_id = int(
+            self._writer.register_channel(
+                topic=topic,
+                message_encoding=message_encoding,
+                schema_id=schema_id,
+                metadata=dict(metadata or {}),
+            )
+        )
+        self._sequences[channel_id] = 0
+        return channel_id
+
+    def add_raw(
+        self, channel_id: int, log_time_ns: int, publish_time_ns: int, sequence: int, data: bytes
+    ) -> None:
+        """Add one message record as given (times, sequence and payload untouched)."""
+        self._check_open()
+        self._writer.add_message(
+            channel_id=channel_id,
+            log_time=log_time_ns,
+            data=data,
+            publish_time=publish_time_ns,
+            sequence=sequence & 0xFFFFFFFF,
+        )
+        self._message_count += 1
+
+    def add_raw_metadata(self, name: str, values: Mapping[str, str]) -> None:
+        """Add a metadata record whose values are already strings (copied as they are)."""
+        self._check_open()
+        self._writer.add_metadata(name, dict(values))
+
+    def add_attachment(
+        self, name: str, media_type: str, data: bytes, log_time_ns: int, create_time_ns: int
+    ) -> None:
+        """Add an attachment record."""
+        self._check_open()
+        self._writer.add_attachment(
+            create_time=create_time_ns, log_time=log_time_ns, name=name,
+            media_type=media_type, data=data,
+        )  # fmt: skip
+
+    def write_json_schemaless(self, topic: str, obj: object, log_time_ns: int) -> None:
+        """Write one JSON message on a schemaless JSON channel (registered once).
+
+        Schemaless JSON channels are read by every MCAP reader, rosbags included (which
+        refuses files holding ``jsonschema`` schemas); document the schema in schemas/.
+        """
+        self._check_open()
+        log_time_ns = _log_time(log_time_ns)
+        info = self._channels.get(topic)
+        if info is None:
+            channel_id = int(
+                self._writer.register_channel(
+                    topic=topic, message_encoding=JSON_MESSAGE_ENCODING, schema_id=0
+                )
+            )
+            self._channels[topic] = _ChannelInfo(channel_id, 0, "", JSON_MESSAGE_ENCODING)
+            self._sequences[channel_id] = 0
+        elif (info.schema_name, info.message_encoding) != ("", JSON_MESSAGE_ENCODING):
+            raise InputError(f"topic {topic} is already registered as {info.schema_name}")
+        data = _json_text(obj, f"message for {topic}").encode("utf-8")
+        self._add(self._channels[topic].channel_id, log_time_ns, data)
+
     # ------------------------------------------------------------------ messages
 
     def _add(self, channel_id: int, log_time_ns: int, data: bytes) -> None:
@@ -347,6 +863,49 @@ class RecordingWriter:
         )
         self._sequences[channel_id] = sequence + 1
         self._message_count += 1
+
+    def _add_many(
+        self,
+        channel_id: int,
+        log_times_ns: npt.ArrayLike,
+        payloads: Sequence[bytes] | UInt8Array,
+    ) -> int:
+        """Add a batch of messages to one channel (publish time = log time).
+
+        The file gets exactly what calling :meth:`_add` for each message in turn would
+        write; the sequence numbers continue the channel's count (modulo 2**32).
+
+        Args:
+            channel_id: A registered channel.
+            log_times_ns: Log times (N,), integer nanoseconds in [0, 2**64).
+            payloads: N payloads, or an (N, L) ``uint8`` array of N payloads of L bytes.
+
+        Returns:
+            The number of messages added (N).
+
+        Raises:
+            InputError: The log times are not integers in range, or not one per payload.
+        """
+        times = np.asarray(log_times_ns)
+        n_messages = len(payloads)
+        if times.shape != (n_messages,):
+            raise InputError(
+                f"log_times_ns has shape {times.shape}, expected ({n_messages},): one per payload"
+            )
+        if n_messages == 0:
+            return 0
+        if not np.issubdtype(times.dtype, np.integer):
+            raise InputError(f"log_times_ns must hold integers, got dtype {times.dtype}")
+        if times.dtype.kind == "i" and int(times.min()) < 0:
+            raise InputError(f"log_times_ns holds {int(times.min())}, outside [0, 2**64)")
+        sequence = self._sequences[channel_id]
+        sequences = (sequence + np.arange(n_messages, dtype=np.int64)) & 0xFFFFFFFF
+        self._writer.add_messages(
+            channel_id, times.astype(np.uint64), sequences.astype(np.uint32), payloads
+        )
+        self._sequences[channel_id] = sequence + n_messages
+        self._message_count += n_messages
+        return n_messages
 
     def write_joint_states(
         self,
@@ -379,20 +938,118 @@ class RecordingWriter:
             InputError: Shapes disagree or a stamp is out of range.
         """
         self._check_open()
-        payloads = cdr.encode_joint_states(
+        payloads = cdr.encode_joint_states_block(
             stamps_ns, names, position, velocity, effort, frame_id=frame_id
         )
         channel_id = self.channel(topic, JOINT_STATE_TYPE)
-        stamps = np.asarray(stamps_ns, dtype=np.int64).tolist()
-        for stamp, data in zip(stamps, payloads, strict=True):
-            self._add(channel_id, stamp, data)
-        return len(payloads)
+        return self._add_many(channel_id, stamps_ns, payloads)
+
+    def write_tf(
+        self,
+        topic: str,
+        stamps_ns: npt.ArrayLike,
+        parents: Sequence[str],
+        children: Sequence[str],
+        translation_m: npt.ArrayLike,
+        rotation_xyzw: npt.ArrayLike,
+        *,
+        latched: bool = False,
+    ) -> int:
+        """Write a batch of ``tf2_msgs/msg/TFMessage`` messages, J transforms each.
+
+        Each message gets log time = publish time = its stamp, which is also the
+        ``header.stamp`` of each of its transforms.
+
+        Args:
+            topic: Topic name, e.g. ``/tf``.
+            stamps_ns: Stamps (N,), integer nanoseconds.
+            parents: ``header.frame_id`` of each transform (J).
+            children: ``child_frame_id`` of each transform (J).
+            translation_m: Translations (N, J, 3), metres.
+            rotation_xyzw: Rotations as unit quaternions (x, y, z, w) (N, J, 4).
+            latched: Register the channel as transient-local (see :meth:`channel`) if this
+                call is the one that registers it.
+
+        Returns:
+            The number of messages written (N).
+
+        Raises:
+            InputError: Shapes disagree, a stamp is out of range, a frame name is not a
+                NUL-free string, or the topic holds another type.
+        """
+        self._check_open()
+        payloads = cdr.encode_tf_messages_block(
+            stamps_ns, parents, children, translation_m, rotation_xyzw
+        )
+        channel_id = self.channel(topic, TF_MESSAGE_TYPE, latched=latched)
+        return self._add_many(channel_id, stamps_ns, payloads)
+
+    def write_pose_stamped(
+        self,
+        topic: str,
+        stamps_ns: npt.ArrayLike,
+        frame_id: str,
+        position_m: npt.ArrayLike,
+        orientation_xyzw: npt.ArrayLike,
+    ) -> int:
+        """Write a batch of ``geometry_msgs/msg/PoseStamped`` messages.
+
+        Each message gets log time = publish time = its ``header.stamp``.
+
+        Args:
+            topic: Topic name, e.g. ``/virtual_hand/pose``.
+            stamps_ns: Stamps (N,), integer nanoseconds.
+            frame_id: ``header.frame_id`` of every message.
+            position_m: Positions (N, 3), metres.
+            orientation_xyzw: Orientations as unit quaternions (x, y, z, w) (N, 4).
+
+        Returns:
+            The number of messages written (N).
+
+        Raises:
+            InputError: Shapes disagree, a stamp is out of range, ``frame_id`` is not a
+                NUL-free string, or the topic holds another type.
+        """
+        self._check_open()
+        payloads = cdr.encode_pose_stamped_block(stamps_ns, frame_id, position_m, orientation_xyzw)
+        channel_id = self.channel(topic, POSE_STAMPED_TYPE)
+        return self._add_many(channel_id, stamps_ns, payloads)
+
+    def write_wrench_stamped(
+        self,
+        topic: str,
+        stamps_ns: npt.ArrayLike,
+        frame_id: str,
+        force_n: npt.ArrayLike,
+        torque_nm: npt.ArrayLike,
+    ) -> int:
+        """Write a batch of ``geometry_msgs/msg/WrenchStamped`` messages.
+
+        Each message gets log time = publish time = its ``header.stamp``.
+
+        Args:
+            topic: Topic name, e.g. ``/virtual_hand/wrench``.
+            stamps_ns: Stamps (N,), integer nanoseconds.
+            frame_id: ``header.frame_id`` of every message.
+            force_n: Forces (N, 3), newtons.
+            torque_nm: Torques (N, 3), N·m.
+
+        Returns:
+            The number of messages written (N).
+
+        Raises:
+            InputError: Shapes disagree, a stamp is out of range, ``frame_id`` is not a
+                NUL-free string, or the topic holds another type.
+        """
+        self._check_open()
+        payloads = cdr.encode_wrench_stamped_block(stamps_ns, frame_id, force_n, torque_nm)
+        channel_id = self.channel(topic, WRENCH_STAMPED_TYPE)
+        return self._add_many(channel_id, stamps_ns, payloads)
 
     def _encoder(self, type_name: str) -> EncoderFunction:
         encoder = self._encoders.get(type_name)
         if encoder is None:
-            definition = ros2msg.message_definition(type_name)
-            encoder = serialize_dynamic(type_name, definition)[type_name]
+            encoder = _dynamic_encoder(type_name, ros2msg.message_definition(type_name))
             self._encoders[type_name] = encoder
         return encoder
 
@@ -415,11 +1072,27 @@ class RecordingWriter:
         """
         self._check_open()
         log_time_ns = _log_time(log_time_ns)
-        type_name = ros2msg.canonical_type_name(type_name)
-        channel_id = self.channel(topic, type_name)
+        info = self._channels.get(topic)
+        if (
+            info is not None
+            and info.schema_name == type_name
+            and info.message_encoding == CDR_MESSAGE_ENCODING
+        ):
+            channel_id = info.channel_id  # fast path for the common repeated write
+        else:
+            type_name = ros2msg.canonical_type_name(type_name)
+            channel_id = self.channel(topic, type_name)
         try:
             data = self._encoder(type_name)(message)
-        except (ValueError, TypeError, KeyError, AttributeError, struct.error) as exc:
+        except (
+            ValueError,
+            TypeError,
+            KeyError,
+            AttributeError,
+            OverflowError,
+            NotImplementedError,
+            struct.error,
+        ) as exc:
             raise InputError(f"cannot encode a {type_name} message for {topic}: {exc}") from None
         self._add(channel_id, log_time_ns, data)
 
@@ -486,7 +1159,7 @@ class RecordingWriter:
             return
         self._check_open()
         try:
-            self._writer.finish()  # type: ignore[no-untyped-call]
+            self._writer.finish()
             self._file.flush()
             os.fsync(self._file.fileno())
             self._file.close()
@@ -535,6 +1208,9 @@ class RecordingWriter:
         if self._state != "open":
             return
         self._state = "aborted"
+        writer = getattr(self, "_writer", None)
+        if writer is not None:
+            writer.discard()
         with contextlib.suppress(OSError):
             self._file.close()
         with contextlib.suppress(FileNotFoundError):
@@ -725,3 +1401,58 @@ def read_joint_states(
         raise RecordingFormatError(f"{topic}: {exc.message}", path=path) from None
     times.setflags(write=False)
     return times, batch
+
+
+def copy_records(
+    source: Path | str,
+    writer: RecordingWriter,
+    *,
+    skip_metadata: Sequence[str] = (),
+    skip_topics: Sequence[str] = (),
+) -> int:
+    """Copy every schema, channel, message, attachment and metadata record of ``source``.
+
+    Messages keep their log and publish times, sequence numbers and payloads, in file
+    order. Records named in ``skip_metadata`` / ``skip_topics`` are left out (so that an
+    annotation replaces an older one instead of doubling it).
+
+    Returns:
+        The number of messages copied.
+
+    Raises:
+        RecordingFormatError: ``source`` is not a readable, finished MCAP file.
+    """
+    path = Path(source)
+
+    def copy(reader: McapReader) -> int:
+        found = _summary_of(reader, path)
+        channel_map: dict[int, int] = {}
+        for channel_id, channel in sorted(found.channels.items()):
+            if channel.topic in skip_topics:
+                continue
+            schema = found.schemas.get(channel.schema_id)
+            channel_map[channel_id] = writer.raw_channel(
+                channel.topic,
+                channel.message_encoding,
+                schema.name if schema else "",
+                schema.encoding if schema else "",
+                bytes(schema.data) if schema else b"",
+                channel.metadata,
+            )
+        count = 0
+        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+            target = channel_map.get(channel.id)
+            if target is None:
+                continue
+            writer.add_raw(target, message.log_time, message.publish_time,
+                           message.sequence, message.data)  # fmt: skip
+            count += 1
+        for record in reader.iter_metadata():
+            if record.name not in skip_metadata:
+                writer.add_raw_metadata(record.name, record.metadata)
+        for attachment in reader.iter_attachments():
+            writer.add_attachment(attachment.name, attachment.media_type, attachment.data,
+                                  attachment.log_time, attachment.create_time)  # fmt: skip
+        return count
+
+    return _with_reader(path, copy)

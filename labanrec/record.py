@@ -28,10 +28,11 @@ import platform
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 
 from labanrec import __version__, robot, scene
 from labanrec.errors import InputError
@@ -40,7 +41,7 @@ from labanrec.mcapfile import RecordingWriter
 from labanrec.session import SimBlock, TeachingSession
 from labanrec.teach_controller import DEFAULT_GAINS
 from labanrec.teaching import TEACHING_TABLE
-from labanrec.transforms import link_transforms, tf_message, urdf_joints
+from labanrec.transforms import FloatArray, UrdfJoint, link_transforms, urdf_joints
 from labanrec.workspace import LINE_ORDER, LINES
 
 PHYSICS_RATE_HZ = int(round(1.0 / scene.PHYSICS_TIMESTEP_S))
@@ -143,7 +144,7 @@ def _markers() -> dict[str, object]:
                 "id": k,
                 "type": 9,  # TEXT_VIEW_FACING
                 "action": 0,
-                "pose": {"position": _point(np.asarray(line.end_m) + [0, 0, 0.05]),
+                "pose": {"position": _point(np.add(line.end_m, (0.0, 0.0, 0.05))),
                          "orientation": {"w": 1.0}},
                 "scale": {"z": 0.06},
                 "color": color,
@@ -209,7 +210,41 @@ def session_metadata(session: TeachingSession, config: RecordConfig) -> dict[str
 
 
 class _BlockWriter:
-    """Writes each simulated block: joint states, transforms and the hand."""
+    """Writes each simulated block: joint states, transforms and the hand.
+
+    Every topic of a block is written as one batch (:mod:`labanrec.cdr`'s fixed-layout
+    encoders and :class:`~labanrec.mcapfile.RecordingWriter`'s batch writes). The /tf
+    transforms of the movable joints are computed for all samples at once from constants
+    taken from Pinocchio's model (see :meth:`_moving_transforms`).
+    """
+
+    @dataclass(frozen=True)
+    class _Kinematics:
+        """Constant coefficients of the movable joints' /tf transforms (J joints).
+
+        A 1-DoF joint's parent-to-child transform is ``A · exp(S q) · B``: ``A`` the
+        parent link frame to the joint frame at q = 0, ``B`` the joint frame to the child
+        link frame (both constant), ``S`` a unit rotation axis (revolute, q in rad) or a
+        unit translation axis (prismatic, q in m). Expanding ``exp(S q)`` (Rodrigues for
+        the rotation, half angles for the quaternion) leaves sums of constants times
+        sin/cos of q: translation = t0 + sin(q) t1 + (1 - cos(q)) t2 + d t3 (d = q for a
+        prismatic joint, else 0), quaternion = cos(q/2) Q0 + sin(q/2) Q1.
+
+        Attributes:
+            t0, t1, t2, t3: Translation coefficients (J, 3), m.
+            q0, q1: Quaternion coefficients (J, 4), x y z w.
+            revolute: 1.0 for a revolute joint, 0.0 for a prismatic one (J,).
+            q_index: Each joint's coordinate in the configuration vector (J,).
+        """
+
+        t0: FloatArray
+        t1: FloatArray
+        t2: FloatArray
+        t3: FloatArray
+        q0: FloatArray
+        q1: FloatArray
+        revolute: FloatArray
+        q_index: npt.NDArray[np.intp]
 
     def __init__(self, writer: RecordingWriter, rate_hz: int, dt_s: float) -> None:
         self.writer = writer
@@ -220,52 +255,174 @@ class _BlockWriter:
         joints = urdf_joints()
         self.moving = tuple(j for j in joints if not j.is_fixed)
         self.fixed = tuple(j for j in joints if j.is_fixed)
+        self.parents = [j.parent for j in self.moving]
+        self.children = [j.child for j in self.moving]
         self.recorded_s = 0.0
+        self._kinematics = self._moving_kinematics()
 
-    def static(self, q0: np.ndarray) -> None:
+    # ------------------------------------------------------------------ transforms
+
+    @staticmethod
+    def _quaternion_product(a: FloatArray, b: FloatArray) -> FloatArray:
+        """Hamilton product of quaternions (..., 4) x y z w."""
+        ax, ay, az, aw = np.moveaxis(a, -1, 0)
+        bx, by, bz, bw = np.moveaxis(b, -1, 0)
+        return np.stack(
+            [
+                aw * bx + ax * bw + ay * bz - az * by,
+                aw * by - ax * bz + ay * bw + az * bx,
+                aw * bz + ax * by - ay * bx + az * bw,
+                aw * bw - ax * bx - ay * by - az * bz,
+            ],
+            axis=-1,
+        )
+
+    @staticmethod
+    def _is_unit_axis(axis: FloatArray, other: FloatArray) -> bool:
+        """True when ``axis`` has unit length and ``other`` is zero (to 1e-9)."""
+        return bool(abs(np.linalg.norm(axis) - 1.0) < 1e-9 and np.abs(other).max() < 1e-9)
+
+    _kinematics_cache: ClassVar[dict[tuple[UrdfJoint, ...], _BlockWriter._Kinematics | None]] = {}
+    """:meth:`_compute_kinematics` results by movable joints (the model does not change)."""
+
+    def _moving_kinematics(self) -> _BlockWriter._Kinematics | None:
+        """:meth:`_compute_kinematics`, once per process for the same joints."""
+        cache = _BlockWriter._kinematics_cache
+        if self.moving not in cache:
+            cache[self.moving] = self._compute_kinematics()
+        return cache[self.moving]
+
+    def _compute_kinematics(self) -> _BlockWriter._Kinematics | None:
+        """The coefficients for :meth:`_moving_transforms`, or None to use Pinocchio.
+
+        Read from Pinocchio's model. None when a movable joint is not a 1-DoF revolute or
+        prismatic joint hanging directly from its parent link's joint, or when the result
+        disagrees with :func:`~labanrec.transforms.link_transforms` on test configurations
+        (quaternions compared up to sign).
+        """
+        import pinocchio as pin
+
+        kin = robot.kinematics()
+        model, data = kin.model, kin.data
+        q_test = np.linspace(0.2, 0.6, model.nq)
+        pin.forwardKinematics(model, data, q_test)
+        rows: list[tuple[FloatArray, ...]] = []
+        revolute, q_index = [], []
+        for joint in self.moving:
+            parent = model.frames[model.getFrameId(joint.parent)]
+            child = model.frames[model.getFrameId(joint.child)]
+            index = int(child.parentJoint)
+            if int(model.parents[index]) != int(parent.parentJoint) or int(model.nqs[index]) != 1:
+                return None
+            theta = float(q_test[model.idx_qs[index]])
+            twist = pin.log6(model.jointPlacements[index].actInv(data.liMi[index]))
+            linear, angular = twist.linear / theta, twist.angular / theta
+            if _BlockWriter._is_unit_axis(angular, linear):
+                axis, is_revolute = angular, True
+            elif _BlockWriter._is_unit_axis(linear, angular):
+                axis, is_revolute = linear, False
+            else:
+                return None
+            a = parent.placement.inverse() * model.jointPlacements[index]
+            b = child.placement
+            cross = np.cross(np.eye(3), axis)  # cross @ v = axis x v
+            qa = pin.Quaternion(a.rotation).coeffs()  # x y z w
+            qb = pin.Quaternion(b.rotation).coeffs()
+            q_axis = np.append(axis, 0.0) if is_revolute else np.zeros(4)
+            rows.append(
+                (
+                    a.rotation @ b.translation + a.translation,
+                    a.rotation @ cross @ b.translation,
+                    a.rotation @ cross @ cross @ b.translation,
+                    a.rotation @ axis * (0.0 if is_revolute else 1.0),
+                    self._quaternion_product(qa, qb),
+                    self._quaternion_product(self._quaternion_product(qa, q_axis), qb),
+                )
+            )
+            revolute.append(1.0 if is_revolute else 0.0)
+            q_index.append(int(model.idx_qs[index]))
+        t0, t1, t2, t3, q0, q1 = (
+            np.array([row[k] for row in rows]).reshape(len(rows), -1) for k in range(6)
+        )
+        constants = _BlockWriter._Kinematics(
+            t0, t1, t2, t3, q0, q1, np.array(revolute), np.array(q_index, dtype=np.intp)
+        )
+        samples = np.stack([q_test, np.linspace(-2.5, 1.0, model.nq), np.zeros(model.nq)])
+        translation, rotation = self._apply_kinematics(constants, samples)
+        reference = link_transforms(samples, self.moving)
+        sign = np.where(np.sum(rotation * reference[1], axis=-1, keepdims=True) < 0, -1.0, 1.0)
+        error = max(np.abs(translation - reference[0]).max(initial=0.0),
+                    np.abs(rotation * sign - reference[1]).max(initial=0.0))  # fmt: skip
+        if not error < 1e-12:
+            return None
+        return constants
+
+    @staticmethod
+    def _apply_kinematics(
+        k: _BlockWriter._Kinematics, q_rad: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Parent-to-child transforms (N, J, 3) m and (N, J, 4) xyzw for samples (N, nq)."""
+        q = q_rad[:, k.q_index]
+        angle = q * k.revolute
+        sin, one_minus_cos = np.sin(angle)[..., None], (1.0 - np.cos(angle))[..., None]
+        slide = (q - angle)[..., None]
+        translation = k.t0 + sin * k.t1 + one_minus_cos * k.t2 + slide * k.t3
+        half = 0.5 * angle[..., None]
+        rotation = np.cos(half) * k.q0 + np.sin(half) * k.q1
+        return translation, rotation
+
+    def _moving_transforms(self, q_rad: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """/tf transforms of the movable joints for samples (N, 9) rad (fingers m).
+
+        Returns:
+            translation_m (N, J, 3) and rotation_xyzw (N, J, 4), as
+            :func:`~labanrec.transforms.link_transforms` gives them (quaternions possibly
+            of the opposite sign: here they vary continuously with q).
+        """
+        if self._kinematics is None:
+            return link_transforms(q_rad, self.moving)
+        return self._apply_kinematics(self._kinematics, q_rad)
+
+    # ------------------------------------------------------------------ topics
+
+    def static(self, q0: FloatArray) -> None:
         writer = self.writer
         writer.write("/robot_description", "std_msgs/msg/String", {"data": robot.urdf_text()}, 0)
-        writer.channel("/tf_static", "tf2_msgs/msg/TFMessage", latched=True)
         trans, rot = link_transforms(q0[None, :], self.fixed)
-        writer.write("/tf_static", "tf2_msgs/msg/TFMessage",
-                     tf_message(0, self.fixed, trans[0], rot[0]), 0)  # fmt: skip
-        trans, rot = link_transforms(q0[None, :], self.moving)
-        writer.write("/tf", "tf2_msgs/msg/TFMessage", tf_message(0, self.moving, trans[0], rot[0]), 0)
+        writer.write_tf("/tf_static", [0], [j.parent for j in self.fixed],
+                        [j.child for j in self.fixed], trans, rot, latched=True)  # fmt: skip
+        trans, rot = self._moving_transforms(q0[None, :])
+        writer.write_tf("/tf", [0], self.parents, self.children, trans, rot)
         writer.write("/scene/markers", "visualization_msgs/msg/MarkerArray", _markers(), 0)
 
-    def waypoints(self, waypoints_m: np.ndarray) -> None:
+    def waypoints(self, waypoints_m: FloatArray) -> None:
         poses = [{"position": _point(p), "orientation": {"w": 1.0}} for p in waypoints_m]
         message = {"header": {"stamp": _stamp(0.0), "frame_id": BASE_FRAME}, "poses": poses}
         self.writer.write("/waypoints", "geometry_msgs/msg/PoseArray", message, 0)
 
     def block(self, block: SimBlock, step0: int) -> None:
+        writer = self.writer
         steps = step0 + 1 + np.arange(len(block))
         stamps_ns = np.round(block.time_s * 1e9).astype(np.int64)
-        pick = steps % self.joint_decimation == 0
-        self.writer.write_joint_states(
-            "/joint_states",
-            stamps_ns[pick],
-            robot.JOINT_NAMES,
-            block.q_rad[pick],
-            block.dq_rad_s[pick],
-            block.effort[pick],
-        )
+        q, dq, effort = block.q_rad, block.dq_rad_s, block.effort
+        if self.joint_decimation == 1:  # every physics step: no copies
+            writer.write_joint_states("/joint_states", stamps_ns, robot.JOINT_NAMES, q, dq, effort)
+        else:
+            pick = np.flatnonzero(steps % self.joint_decimation == 0)
+            writer.write_joint_states("/joint_states", stamps_ns[pick], robot.JOINT_NAMES,
+                                      q[pick], dq[pick], effort[pick])  # fmt: skip
         tf_pick = np.flatnonzero(steps % self.tf_decimation == 0)
         if len(tf_pick):
-            trans, rot = link_transforms(block.q_rad[tf_pick], self.moving)
-            for k, i in enumerate(tf_pick):
-                message = tf_message(int(stamps_ns[i]), self.moving, trans[k], rot[k])
-                self.writer.write("/tf", "tf2_msgs/msg/TFMessage", message, int(stamps_ns[i]))
-        for i in np.flatnonzero(steps % self.hand_decimation == 0):
-            stamp = int(stamps_ns[i])
-            sec, nanosec = divmod(stamp, 1_000_000_000)
-            header = {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": BASE_FRAME}
-            pose = {"position": _point(block.hand_m[i]), "orientation": {"w": 1.0}}
-            self.writer.write("/virtual_hand/pose", "geometry_msgs/msg/PoseStamped",
-                              {"header": header, "pose": pose}, stamp)  # fmt: skip
-            wrench = {"force": _point(block.hand_force_n[i]), "torque": _point((0.0, 0.0, 0.0))}
-            self.writer.write("/virtual_hand/wrench", "geometry_msgs/msg/WrenchStamped",
-                              {"header": header, "wrench": wrench}, stamp)  # fmt: skip
+            trans, rot = self._moving_transforms(q[tf_pick])
+            writer.write_tf("/tf", stamps_ns[tf_pick], self.parents, self.children, trans, rot)
+        hand = np.flatnonzero(steps % self.hand_decimation == 0)
+        if len(hand):
+            n = len(hand)
+            identity = np.broadcast_to(np.array([0.0, 0.0, 0.0, 1.0]), (n, 4))
+            writer.write_pose_stamped("/virtual_hand/pose", stamps_ns[hand], BASE_FRAME,
+                                      block.hand_m[hand], identity)  # fmt: skip
+            writer.write_wrench_stamped("/virtual_hand/wrench", stamps_ns[hand], BASE_FRAME,
+                                        block.hand_force_n[hand], np.zeros((n, 3)))  # fmt: skip
         self.recorded_s = float(block.time_s[-1])
 
 

@@ -137,7 +137,7 @@ def movements_between_stops(kin: Kinematics, th: Thresholds) -> list[tuple[int, 
     for a, b in _runs(~moving):
         if b - a + 1 < min_len and a > 0 and b < len(moving) - 1:
             moving[a : b + 1] = True
-    out = []
+    out: list[tuple[int, int, str]] = []
     for a0, b0 in _runs(moving):
         a, b = _trim(kin, a0, b0, limit)
         if b - a >= 2:
@@ -154,8 +154,9 @@ def find_retreats(kin: Kinematics, start: int, end: int, th: Thresholds) -> list
     v = kin.velocity_m_s[start : end + 1]
     offset = x - goal
     distance = np.linalg.norm(offset, axis=1)
-    unit = np.divide(offset, distance[:, None], out=np.zeros_like(offset),
-                     where=distance[:, None] > 1e-9)  # fmt: skip
+    unit = np.divide(
+        offset, distance[:, None], out=np.zeros_like(offset), where=distance[:, None] > 1e-9
+    )
     away = np.sum(v * unit, axis=1)  # rate of change of the distance to the goal
     min_len = max(int(round(th.retreat_min_duration_s / kin.dt_s)), 1)
     out = []

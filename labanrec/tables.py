@@ -6,6 +6,9 @@ the code, so the documentation cannot drift from what the tool does.
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
+
 from labanrec.expressions import BUILTIN_EXPRESSIONS
 from labanrec.teaching import TEACHING_TABLE, TeachingTable
 
@@ -62,3 +65,29 @@ def teaching_table_markdown(table: TeachingTable = TEACHING_TABLE) -> str:
     for key, meaning in _TEACHING_DOC.items():
         rows.append(f"| `{key}` | {getattr(table, key)} | {meaning} |")
     return "\n".join(rows)
+
+
+SECTIONS = {
+    "expression-table": expression_table_markdown,
+    "teaching-table": teaching_table_markdown,
+}
+
+
+def _replacement(table: str) -> Callable[[re.Match[str]], str]:
+    return lambda m: m.group(1) + table + m.group(2)
+
+
+def update_readme(text: str) -> str:
+    """The README text with every generated section replaced by the current table."""
+    for name, make in SECTIONS.items():
+        pattern = re.compile(rf"(<!-- {name}:start -->\n).*?(\n<!-- {name}:end -->)", re.S)
+        text = pattern.sub(_replacement(make()), text)
+    return text
+
+
+if __name__ == "__main__":  # python -m labanrec.tables README.md
+    import sys
+    from pathlib import Path
+
+    target = Path(sys.argv[1] if len(sys.argv) > 1 else "README.md")
+    target.write_text(update_readme(target.read_text()))

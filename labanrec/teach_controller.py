@@ -24,6 +24,7 @@ force (gravity compensation) plus the impedance torque
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -127,7 +128,8 @@ class TeachController:
         self._J = np.zeros((6, 6))
         self._e = np.zeros(6)
         self._pull = np.zeros(6)
-        self._eye6 = np.eye(6)
+        self._z = np.zeros(3)
+        self._y = np.zeros(6)
         self._q_lo = PANDA_LIMITS.q_min_rad.copy()
         self._q_hi = PANDA_LIMITS.q_max_rad.copy()
         self.decimation = max(int(round(1.0 / (gains.control_rate_hz * model.opt.timestep))), 1)
@@ -137,27 +139,45 @@ class TeachController:
 
         One damped-least-squares step of the form's task (tool axis, elbow swivel) with
         zero position error, on the simulated robot's own Jacobian (``mj_jacSite``, the
-        kinematics of the step just taken), as a real controller uses its robot model.
+        kinematics of the step just taken), as a real controller uses its robot model::
+
+            step = pull + J^T (J J^T + lambda I)^-1 (e - J pull)
+
+        which is ``J+ e + (I - J+ J) pull`` with the damped pseudo-inverse ``J+``. It runs
+        in the simulation loop, so 3-vectors use scalar arithmetic and the 6x6 solve is
+        MuJoCo's Cholesky (``mju_cholFactor`` / ``mju_cholSolve``).
         """
         model, ids = self.model, self.ids
         q = data.qpos[self._arm_spring]
         mujoco.mj_jacSite(model, data, self._jacp, self._jacr, ids.ee_site)
-        p = data.site_xpos[ids.ee_site]
-        z = data.site_xmat[ids.ee_site].reshape(3, 3)[:, 2]
-        axis = self.posture.tool_axis(p)
-        P = np.eye(3) - np.outer(z, z)
+        px, py, _ = data.site_xpos[ids.ee_site]
+        R = data.site_xmat[ids.ee_site]
+        zx, zy, zz = float(R[2]), float(R[5]), float(R[8])
+        radius = math.hypot(px, py)
+        rx, ry = (px / radius, py / radius) if radius > 1e-6 else (1.0, 0.0)
+        ax, ay, az = (self.posture.axis_radial * rx, self.posture.axis_radial * ry,
+                      self.posture.axis_up)  # fmt: skip
+        norm = math.sqrt(ax * ax + ay * ay + az * az)
+        ax, ay, az = ax / norm, ay / norm, az / norm
         J = self._J
         J[:3] = self._jacp[:, :6]
-        J[3:] = P @ self._jacr[:, :6]
-        e = self._e
-        e[3:] = P @ np.cross(z, axis)
-        J_pinv = J.T @ np.linalg.inv(J @ J.T + 1e-3 * np.eye(6))
+        jr = self._jacr[:, :6]
+        z = self._z
+        z[:] = (zx, zy, zz)
+        J[3:] = jr - np.outer(z, z @ jr)  # the rotation about the tool axis is free
+        e = self._e  # z x axis is already orthogonal to z
+        e[3:] = (zy * az - zz * ay, zz * ax - zx * az, zx * ay - zy * ax)
         pull = self._pull
-        pull[0] = np.arctan2(p[1], p[0]) - q[0]
-        pull[2] = self.posture.seed_rad[2] - q[2]
-        step = J_pinv @ e + (self._eye6 - J_pinv @ J) @ (0.2 * pull)
+        pull[0] = 0.2 * (math.atan2(py, px) - q[0])
+        pull[2] = 0.2 * (self.posture.seed_rad[2] - q[2])
+        A = J @ J.T
+        A.flat[::7] += 1e-3
+        mujoco.mju_cholFactor(A, 0.0)
+        rhs = e - J @ pull
+        y = self._y
+        mujoco.mju_cholSolve(y, A, rhs)
         q_ref = q.copy()
-        q_ref[:6] += step
+        q_ref[:6] += pull + J.T @ y
         q_ref[6] = self.q_ref_rad[6]
         np.clip(q_ref, self._q_lo, self._q_hi, out=q_ref)
         self.q_ref_rad = q_ref

@@ -82,14 +82,16 @@ class JointTrajectory:
 
         n = int(np.floor(self.duration_s * rate_hz)) + 1
         grid = np.arange(n) / rate_hz + float(self.time_s[0])
-        q_in = self.q_rad
+        q_in, t_in = self.q_rad, self.time_s
         per_step = int(round(self.mean_rate_hz / rate_hz)) if self.mean_rate_hz > 0 else 1
         if per_step >= 2:
             q_in = uniform_filter1d(q_in, size=per_step, axis=0, mode="nearest")
-        if len(self.time_s) >= 4:
-            q = CubicSpline(self.time_s, q_in, axis=0)(grid)
+            keep = np.unique(np.append(np.arange(0, len(t_in), per_step), len(t_in) - 1))
+            q_in, t_in = q_in[keep], t_in[keep]  # the averages, one per grid step
+        if len(t_in) >= 4:
+            q = CubicSpline(t_in, q_in, axis=0)(grid)
         else:
-            q = np.stack([np.interp(grid, self.time_s, c) for c in q_in.T], axis=1)
+            q = np.stack([np.interp(grid, t_in, c) for c in q_in.T], axis=1)
         fingers = (
             np.stack([np.interp(grid, self.time_s, c) for c in self.finger_m.T], axis=1)
             if self.finger_m.shape[1]
@@ -124,7 +126,9 @@ def match_arm_joints(
             raise InputError(f"--joints needs 7 names, got {len(mapping)}")
         missing = [m for m in mapping if m not in names]
         if missing:
-            raise InputError(f"joints {', '.join(missing)} not in the recording ({', '.join(names)})")
+            raise InputError(
+                f"joints {', '.join(missing)} not in the recording ({', '.join(names)})"
+            )
         arm = [list(names).index(m) for m in mapping]
     else:
         families: dict[str, dict[int, int]] = {}
@@ -149,7 +153,9 @@ def match_arm_joints(
     return arm, sorted(fingers, key=lambda i: names[i])[:2]
 
 
-def _check_samples(time_s: FloatArray, q: FloatArray, source: str) -> tuple[tuple[float, float], ...]:
+def _check_samples(
+    time_s: FloatArray, q: FloatArray, source: str
+) -> tuple[tuple[float, float], ...]:
     if len(time_s) < 4:
         raise InputError(f"only {len(time_s)} joint samples (need at least 4)", path=source)
     bad = ~np.isfinite(q)
@@ -192,9 +198,7 @@ def trajectory_from_arrays(
     q = np.asarray(q_rad, dtype=np.float64)
     if q.ndim != 2 or q.shape[1] < 7 or q.shape[0] != t.shape[0]:
         raise InputError(f"need times (N,) and joint positions (N, 7); got {t.shape} and {q.shape}")
-    fingers = (
-        np.zeros((len(t), 0)) if finger_m is None else np.asarray(finger_m, dtype=np.float64)
-    )
+    fingers = np.zeros((len(t), 0)) if finger_m is None else np.asarray(finger_m, dtype=np.float64)
     gaps = _check_samples(t, q[:, :7], "arrays")
     return JointTrajectory(
         time_s=t - t[0],
@@ -205,9 +209,7 @@ def trajectory_from_arrays(
     )
 
 
-def iter_raw_messages(
-    path: Path, topic: str, type_name: str
-) -> Iterator[tuple[int, bytes]]:
+def iter_raw_messages(path: Path, topic: str, type_name: str) -> Iterator[tuple[int, bytes]]:
     """(log time, payload) of one channel's messages, in file order, streamed.
 
     Raises:
@@ -215,6 +217,7 @@ def iter_raw_messages(
     """
     from mcap.reader import make_reader
 
+    from labanrec.channel_reader import iter_channel_batches
     from labanrec.mcapfile import _READ_ERRORS, _read_failure
 
     short = type_name.replace("/msg/", "/")
@@ -234,12 +237,13 @@ def iter_raw_messages(
             typed = {
                 c.topic
                 for c in summary.channels.values()
-                if (s := summary.schemas.get(c.schema_id)) is not None and s.name in (type_name, short)
+                if (s := summary.schemas.get(c.schema_id)) is not None
+                and s.name in (type_name, short)
             }
             if not channels:
+                existing = ", ".join(sorted(typed)) or "(none)"
                 raise RecordingFormatError(
-                    f"no channel {topic!r}; {type_name} channels: {', '.join(sorted(typed)) or '(none)'}",
-                    path=path,
+                    f"no channel {topic!r}; {type_name} channels: {existing}", path=path
                 )
             for channel in channels:
                 schema = summary.schemas.get(channel.schema_id)
@@ -254,6 +258,11 @@ def iter_raw_messages(
                         f"channel {topic!r} has encoding {channel.message_encoding!r}, not cdr",
                         path=path,
                     )
+            fast = iter_channel_batches(path, stream, summary, {c.id for c in channels})
+            if fast is not None:
+                for log_times, payloads in fast:
+                    yield from zip(log_times.tolist(), payloads, strict=True)
+                return
             for _schema, _channel, message in reader.iter_messages(
                 topics=[topic], log_time_order=False
             ):
@@ -291,7 +300,10 @@ def load_trajectory(
         except RecordingFormatError as exc:
             raise RecordingFormatError(f"{topic}: {exc.message}", path=path) from None
         if "names" not in layout:
-            arm, finger = match_arm_joints(batch.names, joints)
+            try:
+                arm, finger = match_arm_joints(batch.names, joints)
+            except InputError as exc:
+                raise InputError(f"{topic}: {exc.message}", path=path) from None
             layout.update(names=batch.names, arm=arm, finger=finger)
         elif batch.names != layout["names"]:
             raise RecordingFormatError(f"{topic}: joint names change between messages", path=path)

@@ -9,9 +9,9 @@ import pytest
 
 from labanrec.annotate import FEATURES, annotate, expected_labels
 from labanrec.expressions import BUILTIN_EXPRESSIONS
+from labanrec.laban import ShapeForm
 from labanrec.robot import kinematics
 from labanrec.shape_forms import FORM_POSTURES, solve_form_ik
-from labanrec.laban import ShapeForm
 from labanrec.trajectory import load_trajectory
 
 from .conftest import EXPRESSION_NAMES, RECORDINGS

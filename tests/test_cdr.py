@@ -218,7 +218,9 @@ def test_big_endian_payload_decodes() -> None:
 
     body = struct.pack(">iI", 12, 345) + string("abc")  # ends at offset 16 (aligned)
     body += struct.pack(">I", 2) + string("a1") + b"\x00" + string("b2") + b"\x00"
-    body += struct.pack(">I", 2) + struct.pack(">2d", 1.5, -2.5)  # data at 40: 8-aligned
+    body += struct.pack(">I", 2) + struct.pack(
+        ">2d", 1.5, -2.5
+    )  # data at relative offset 40: 8-aligned
     body += struct.pack(">I", 0) + struct.pack(">I", 0)
     payload = b"\x00\x00\x00\x00" + body
     batch = cdr.decode_joint_states([payload, payload])
@@ -386,4 +388,257 @@ def test_decode_is_much_faster_than_mcap_ros2(ros2_decoder: Callable[[bytes], An
     for payload in sample:
         ros2_decoder(payload)
     ref_s = (time.perf_counter() - start) * n / len(sample)
+    assert ref_s / fast_s >= 10.0
+
+
+# --------------------------------------------------------------------------- fixed layouts
+
+TF_TYPE = cdr.TF_MESSAGE_TYPE
+POSE_TYPE = cdr.POSE_STAMPED_TYPE
+WRENCH_TYPE = cdr.WRENCH_STAMPED_TYPE
+FRAMES = ["", "a", "ab", "abc", "abcd", "abcde", "panda_link0", "wörld"]
+
+
+def _serializer(type_name: str) -> Callable[[Any], bytes]:
+    return serialize_dynamic(type_name, message_definition(type_name))[type_name]
+
+
+def _time(stamp_ns: int) -> dict[str, int]:
+    return {"sec": stamp_ns // 1_000_000_000, "nanosec": stamp_ns % 1_000_000_000}
+
+
+def _xyz(values: np.ndarray, keys: str = "xyz") -> dict[str, float]:
+    return dict(zip(keys, values.tolist(), strict=True))
+
+
+def _stamps(rng: np.random.Generator, n: int) -> np.ndarray:
+    stamps = rng.integers(0, 2**31 * 1_000_000_000, n, dtype=np.int64)
+    stamps[0], stamps[-1] = 0, 2**31 * 1_000_000_000 - 1  # both ends of the range
+    return stamps
+
+
+def _tf_frames(n_transforms: int, shift: int) -> tuple[list[str], list[str]]:
+    # names of every length modulo 4 (and a multi-byte one), so every string padding occurs
+    parents = [FRAMES[(k + shift) % len(FRAMES)] for k in range(n_transforms)]
+    children = [FRAMES[(3 * k + shift + 1) % len(FRAMES)] + "c" * k for k in range(n_transforms)]
+    return parents, children
+
+
+@pytest.mark.parametrize("n_transforms", [0, 1, 2, 3, 9])
+@pytest.mark.parametrize("shift", [0, 1, 2, 3, 7])
+def test_tf_encoder_is_byte_identical_to_mcap_ros2(n_transforms: int, shift: int) -> None:
+    """encode_tf_messages gives mcap_ros2's bytes for random data and frame names of any length."""
+    rng = np.random.default_rng(10 * n_transforms + shift)
+    parents, children = _tf_frames(n_transforms, shift)
+    stamps = _stamps(rng, 5)
+    translation = rng.normal(size=(5, n_transforms, 3))
+    rotation = rng.normal(size=(5, n_transforms, 4))
+    payloads = cdr.encode_tf_messages(stamps, parents, children, translation, rotation)
+    reference = _serializer(TF_TYPE)
+    for n, payload in enumerate(payloads):
+        message = {
+            "transforms": [
+                {
+                    "header": {"stamp": _time(int(stamps[n])), "frame_id": parents[j]},
+                    "child_frame_id": children[j],
+                    "transform": {
+                        "translation": _xyz(translation[n, j]),
+                        "rotation": _xyz(rotation[n, j], "xyzw"),
+                    },
+                }
+                for j in range(n_transforms)
+            ]
+        }
+        assert payload == reference(message)
+    assert len(payloads) == 5
+
+
+@pytest.mark.parametrize("frame_id", FRAMES)
+def test_pose_stamped_encoder_is_byte_identical_to_mcap_ros2(frame_id: str) -> None:
+    """encode_pose_stamped gives mcap_ros2's bytes for random data and any frame id padding."""
+    rng = np.random.default_rng(len(frame_id))
+    stamps = _stamps(rng, 6)
+    position, orientation = rng.normal(size=(6, 3)), rng.normal(size=(6, 4))
+    payloads = cdr.encode_pose_stamped(stamps, frame_id, position, orientation)
+    reference = _serializer(POSE_TYPE)
+    for n, payload in enumerate(payloads):
+        pose = {"position": _xyz(position[n]), "orientation": _xyz(orientation[n], "xyzw")}
+        header = {"stamp": _time(int(stamps[n])), "frame_id": frame_id}
+        assert payload == reference({"header": header, "pose": pose})
+    assert len(payloads) == 6
+
+
+@pytest.mark.parametrize("frame_id", FRAMES)
+def test_wrench_stamped_encoder_is_byte_identical_to_mcap_ros2(frame_id: str) -> None:
+    """encode_wrench_stamped gives mcap_ros2's bytes for random data and any frame id padding."""
+    rng = np.random.default_rng(100 + len(frame_id))
+    stamps = _stamps(rng, 6)
+    force, torque = rng.normal(size=(6, 3)) * 20.0, rng.normal(size=(6, 3))
+    payloads = cdr.encode_wrench_stamped(stamps, frame_id, force, torque)
+    reference = _serializer(WRENCH_TYPE)
+    for n, payload in enumerate(payloads):
+        wrench = {"force": _xyz(force[n]), "torque": _xyz(torque[n])}
+        header = {"stamp": _time(int(stamps[n])), "frame_id": frame_id}
+        assert payload == reference({"header": header, "wrench": wrench})
+    assert len(payloads) == 6
+
+
+def test_fixed_layout_payloads_decode_with_mcap_ros2() -> None:
+    """mcap_ros2's decoder reads the encoded TFMessage, PoseStamped and WrenchStamped back."""
+    stamps = np.array([1_500_000_000, 2_000_000_001], dtype=np.int64)
+    translation = np.arange(12, dtype=float).reshape(2, 2, 3)
+    rotation = np.arange(16, dtype=float).reshape(2, 2, 4) / 10
+    tf = cdr.encode_tf_messages(stamps, ["base", "l1"], ["l1", "l2"], translation, rotation)
+    decode = generate_dynamic(TF_TYPE, message_definition(TF_TYPE))[TF_TYPE]
+    second = decode(tf[1]).transforms[1]
+    assert (second.header.stamp.sec, second.header.stamp.nanosec) == (2, 1)
+    assert (second.header.frame_id, second.child_frame_id) == ("l1", "l2")
+    assert second.transform.translation.z == 11.0
+    assert second.transform.rotation.w == pytest.approx(1.5)
+    pose = cdr.encode_pose_stamped(stamps, "base", [[1, 2, 3], [4, 5, 6]], [[0, 0, 0, 1]] * 2)
+    decoded = generate_dynamic(POSE_TYPE, message_definition(POSE_TYPE))[POSE_TYPE](pose[0])
+    assert (decoded.header.frame_id, decoded.pose.position.y) == ("base", 2.0)
+    assert decoded.pose.orientation.w == 1.0
+    wrench = cdr.encode_wrench_stamped(stamps, "", [[1, 2, 3]] * 2, [[0, 0, -4]] * 2)
+    decoded = generate_dynamic(WRENCH_TYPE, message_definition(WRENCH_TYPE))[WRENCH_TYPE](wrench[1])
+    assert (decoded.wrench.force.x, decoded.wrench.torque.z) == (1.0, -4.0)
+
+
+def test_block_encoders_match_the_payload_lists() -> None:
+    """Each *_block encoder's rows are the payloads of the list encoder, one row a message."""
+    rng = np.random.default_rng(3)
+    stamps = _stamps(rng, 4)
+    names = list(PANDA)
+    q = rng.normal(size=(4, 9))
+    block = cdr.encode_joint_states_block(stamps, names, q, q, q)
+    assert cdr.split_rows(block) == cdr.encode_joint_states(stamps, names, q, q, q)
+    args = (
+        stamps,
+        ["a", "bb"],
+        ["c", "ddd"],
+        rng.normal(size=(4, 2, 3)),
+        rng.normal(size=(4, 2, 4)),
+    )
+    block = cdr.encode_tf_messages_block(*args)
+    assert block.dtype == np.uint8 and block.shape[0] == 4
+    assert cdr.split_rows(block) == cdr.encode_tf_messages(*args)
+    pose = (stamps, "base", rng.normal(size=(4, 3)), rng.normal(size=(4, 4)))
+    assert cdr.split_rows(cdr.encode_pose_stamped_block(*pose)) == cdr.encode_pose_stamped(*pose)
+    wrench = (stamps, "base", rng.normal(size=(4, 3)), rng.normal(size=(4, 3)))
+    assert cdr.split_rows(cdr.encode_wrench_stamped_block(*wrench)) == cdr.encode_wrench_stamped(
+        *wrench
+    )
+
+
+def test_fixed_layout_encoders_accept_empty_batches() -> None:
+    """Zero stamps give no payloads (and a (0, L) block) without checking any stamp."""
+    none = np.zeros(0, dtype=np.int64)
+    assert (
+        cdr.encode_tf_messages(none, ["a"], ["b"], np.zeros((0, 1, 3)), np.zeros((0, 1, 4))) == []
+    )
+    assert cdr.encode_pose_stamped(none, "a", np.zeros((0, 3)), np.zeros((0, 4))) == []
+    assert cdr.encode_wrench_stamped(none, "a", np.zeros((0, 3)), np.zeros((0, 3))) == []
+    assert (
+        cdr.encode_pose_stamped_block(none, "a", np.zeros((0, 3)), np.zeros((0, 4))).shape[0] == 0
+    )
+
+
+_TF_ARGS: dict[str, Any] = {
+    "stamps_ns": np.array([0, 1], dtype=np.int64),
+    "parent_frames": ["a", "b"],
+    "child_frames": ["c", "d"],
+    "translation_m": np.zeros((2, 2, 3)),
+    "rotation_xyzw": np.zeros((2, 2, 4)),
+}
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"stamps_ns": np.zeros((2, 1), np.int64)},
+        {"stamps_ns": np.array([0.5, 1.0])},
+        {"stamps_ns": np.array([-1, 0])},
+        {"stamps_ns": np.array([2**31 * 1_000_000_000, 0])},
+        {"translation_m": np.zeros((2, 2, 2))},
+        {"rotation_xyzw": np.zeros((2, 3, 4))},
+        {"rotation_xyzw": [["x"]]},
+        {"child_frames": ["c"]},
+        {"parent_frames": ["a", "b\x00"]},
+        {"child_frames": ["c", 5]},
+        {"child_frames": ["c", ["unhashable"]]},
+    ],
+)
+def test_tf_encoder_rejects_bad_input(kwargs: dict[str, Any]) -> None:
+    """Bad shapes, stamps, frame counts or frame names raise InputError."""
+    with pytest.raises(InputError):
+        cdr.encode_tf_messages(**{**_TF_ARGS, **kwargs})
+
+
+@pytest.mark.parametrize(
+    ("encoder", "first", "second"),
+    [
+        (cdr.encode_pose_stamped, np.zeros((2, 3)), np.zeros((2, 3))),
+        (cdr.encode_pose_stamped, np.zeros((1, 3)), np.zeros((2, 4))),
+        (cdr.encode_wrench_stamped, np.zeros((2, 3)), np.zeros((2, 4))),
+        (cdr.encode_wrench_stamped, np.zeros(3), np.zeros((2, 3))),
+    ],
+)
+def test_stamped_encoders_reject_bad_shapes(
+    encoder: Callable[..., list[bytes]], first: np.ndarray, second: np.ndarray
+) -> None:
+    """PoseStamped and WrenchStamped vectors of the wrong shape raise InputError."""
+    with pytest.raises(InputError, match="shape"):
+        encoder(np.array([0, 1]), "base", first, second)
+
+
+@pytest.mark.parametrize("frame_id", ["bad\x00", 7])
+def test_stamped_encoders_reject_bad_frame_ids(frame_id: Any) -> None:
+    """A frame id with a NUL or that is not a string raises InputError."""
+    with pytest.raises(InputError, match="frame_id"):
+        cdr.encode_pose_stamped(np.array([0]), frame_id, np.zeros((1, 3)), np.zeros((1, 4)))
+    with pytest.raises(InputError, match="frame_id"):
+        cdr.encode_wrench_stamped(np.array([0]), frame_id, np.zeros((1, 3)), np.zeros((1, 3)))
+
+
+def test_unhashable_joint_name_is_an_input_error() -> None:
+    """The cached joint-state layout still reports a non-string name as InputError."""
+    with pytest.raises(InputError, match="joint name 1"):
+        cdr.encode_joint_states(np.array([0]), ["a", ["b"]], np.zeros((1, 2)))  # type: ignore[list-item]
+
+
+def test_tf_encode_is_much_faster_than_mcap_ros2() -> None:
+    """The vectorised TFMessage encoder beats mcap_ros2's serializer by at least 10x."""
+    n = 2_000
+    rng = np.random.default_rng(1)
+    parents, children = (
+        [f"panda_link{k}" for k in range(9)],
+        [f"panda_link{k + 1}" for k in range(9)],
+    )
+    stamps = np.arange(n, dtype=np.int64) * 20_000_000
+    translation, rotation = rng.normal(size=(n, 9, 3)), rng.normal(size=(n, 9, 4))
+    start = time.perf_counter()
+    cdr.encode_tf_messages(stamps, parents, children, translation, rotation)
+    fast_s = time.perf_counter() - start
+    reference = _serializer(TF_TYPE)
+    sample = 200
+    messages = [
+        {
+            "transforms": [
+                {
+                    "header": {"stamp": _time(int(stamps[i])), "frame_id": parents[j]},
+                    "child_frame_id": children[j],
+                    "transform": {
+                        "translation": _xyz(translation[i, j]),
+                        "rotation": _xyz(rotation[i, j], "xyzw"),
+                    },
+                }
+                for j in range(9)
+            ]
+        }
+        for i in range(sample)
+    ]
+    start = time.perf_counter()
+    for message in messages:
+        reference(message)
+    ref_s = (time.perf_counter() - start) * n / sample
     assert ref_s / fast_s >= 10.0

@@ -1,11 +1,17 @@
-"""Tests of the recording writer and reader helpers (labanrec.mcapfile, labanrec.ros2msg)."""
+"""Tests of the recording writer and reader helpers (labanrec.mcapfile, labanrec.ros2msg).
+
+The last tests record a short take, checking the batch-written topics of labanrec.record.
+"""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
+import struct
 import subprocess
+import threading
 import warnings
 from pathlib import Path
 from typing import Any
@@ -13,8 +19,10 @@ from typing import Any
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+from mcap_ros2._dynamic import serialize_dynamic
 
-from labanrec import mcapfile, ros2msg
+from labanrec import cdr, mcapfile, ros2msg
 from labanrec.errors import InputError, OutputExistsError, RecordingFormatError
 from labanrec.mcapfile import RecordingWriter, read_joint_states, read_metadata, summary
 
@@ -562,3 +570,372 @@ def test_rerun_mcap_check_accepts_recording(tmp_path: Path) -> None:
         check=False,
     )
     assert bad.returncode != 0
+
+
+# --------------------------------------------------------------------------- batch writes
+
+
+class _PlainWriter(Writer):
+    """mcap's own Writer with RecordingWriter's settings: the per-message reference."""
+
+    def __init__(self, output: Any, *, chunk_size: int) -> None:
+        super().__init__(
+            output,
+            chunk_size=chunk_size,
+            compression=CompressionType.ZSTD,
+            enable_crcs=True,
+            enable_data_crcs=True,
+        )
+
+    def discard(self) -> None:
+        """Nothing to stop (no worker thread)."""
+
+
+def _one_by_one(self: RecordingWriter, channel_id: int, log_times_ns: Any, payloads: Any) -> int:
+    rows = cdr.split_rows(payloads) if isinstance(payloads, np.ndarray) else list(payloads)
+    for stamp, data in zip(np.asarray(log_times_ns).tolist(), rows, strict=True):
+        self._add(channel_id, stamp, data)
+    return len(rows)
+
+
+_STRING = serialize_dynamic("std_msgs/msg/String", ros2msg.message_definition("std_msgs/String"))[
+    "std_msgs/msg/String"
+]
+
+
+def _write_batches(path: Path, chunk_size: int = 1 << 20) -> int:
+    """A recording mixing every batch write with single writes; returns its message count."""
+    rng = np.random.default_rng(7)
+    links = ["panda_link0", "panda_link1", "panda_hand"]
+    with RecordingWriter(path, chunk_size=chunk_size) as writer:
+        writer.add_metadata("labanrec", {"take": 1})
+        writer.write("/robot_description", "std_msgs/msg/String", {"data": "x" * 3000}, 0)
+        writer.write_tf(
+            "/tf_static", [0], ["world"], ["panda_link0"], np.zeros((1, 1, 3)),
+            np.array([[[0.0, 0.0, 0.0, 1.0]]]), latched=True,
+        )  # fmt: skip
+        for block in range(8):
+            n = int(rng.integers(0, 400))
+            stamps = STAMP0_NS + block * 1_000_000_000 + np.arange(n, dtype=np.int64) * 1_000_000
+            q, dq, effort = rng.normal(size=(3, n, 7))
+            writer.write_joint_states("/joint_states", stamps, PANDA, q, dq, effort)
+            tf = stamps[::20]
+            writer.write_tf(
+                "/tf", tf, links[:2], links[1:], rng.normal(size=(len(tf), 2, 3)),
+                rng.normal(size=(len(tf), 2, 4)),
+            )  # fmt: skip
+            hand = stamps[::10]
+            writer.write_pose_stamped(
+                "/virtual_hand/pose", hand[::-1], "panda_link0",  # log times out of order
+                rng.normal(size=(len(hand), 3)), rng.normal(size=(len(hand), 4)),
+            )  # fmt: skip
+            writer.write_wrench_stamped(
+                "/virtual_hand/wrench", hand, "", rng.normal(size=(len(hand), 3)),
+                rng.normal(size=(len(hand), 3)),
+            )  # fmt: skip
+            writer.write("/status", "std_msgs/msg/String", {"data": "y" * block}, STAMP0_NS + block)
+            status = writer.channel("/status", "std_msgs/msg/String")
+            texts = [_STRING({"data": "z" * int(k)}) for k in rng.integers(0, 40, len(tf))]
+            writer._add_many(status, tf, texts)  # payloads of different lengths
+        writer.add_metadata("late", {"after": "the batches"})
+        return writer.message_count
+
+
+def _messages(path: Path, log_time_order: bool) -> list[tuple[str, int, int, int, bytes]]:
+    with path.open("rb") as stream:
+        reader = make_reader(stream, validate_crcs=True)
+        return [
+            (channel.topic, m.log_time, m.publish_time, m.sequence, m.data)
+            for _, channel, m in reader.iter_messages(log_time_order=log_time_order)
+        ]
+
+
+def _check_message_indexes(path: Path) -> int:
+    """Check that every message index entry points at its message; return the entry count."""
+    import zstandard
+    from mcap.records import Chunk, MessageIndex
+    from mcap.stream_reader import StreamReader
+
+    entries = 0
+    chunk: bytes | None = None
+    with path.open("rb") as stream:
+        for record in StreamReader(stream, emit_chunks=True, validate_crcs=True).records:
+            if isinstance(record, Chunk):
+                chunk = zstandard.ZstdDecompressor().decompress(
+                    record.data, max_output_size=record.uncompressed_size
+                )
+            elif isinstance(record, MessageIndex):
+                assert chunk is not None
+                for log_time, offset in record.records:
+                    opcode, _, channel_id, _, logged = struct.unpack_from("<BQHIQ", chunk, offset)
+                    assert (opcode, channel_id, logged) == (0x05, record.channel_id, log_time)
+                    entries += 1
+    return entries
+
+
+@pytest.mark.parametrize("chunk_size", [1, 300, 4096, 65536, 1 << 20])
+def test_batches_write_what_per_message_writes_would(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, chunk_size: int
+) -> None:
+    """Batch writes give mcap's per-message file: same messages, indexes, chunks, statistics."""
+    batched, reference = tmp_path / "batched.mcap", tmp_path / "reference.mcap"
+    count = _write_batches(batched, chunk_size)
+    with monkeypatch.context() as patch:
+        patch.setattr(mcapfile, "_BulkWriter", _PlainWriter)
+        patch.setattr(RecordingWriter, "_add_many", _one_by_one)
+        assert _write_batches(reference, chunk_size) == count
+    for order in (False, True):
+        assert _messages(batched, order) == _messages(reference, order)
+    assert len(_messages(batched, False)) == count
+    ours, theirs = summary(batched), summary(reference)
+    assert ours.statistics is not None and ours.statistics.message_count == count
+    assert ours.statistics == theirs.statistics  # counts per channel, start and end times
+    assert ours.chunk_indexes == theirs.chunk_indexes
+    assert _check_message_indexes(batched) == count
+    assert batched.read_bytes() == reference.read_bytes()
+
+
+def _mcap_bytes(writer_class: type[Writer], chunk_size: int, batched: bool) -> bytes:
+    """Twelve 40-byte messages on two channels, written in batches of 5 or one by one."""
+    import io
+
+    stream = io.BytesIO()
+    writer = writer_class(stream, chunk_size=chunk_size)
+    writer.start(profile="ros2", library="test")
+    schema = writer.register_schema(name="s", encoding="ros2msg", data=b"x")
+    channels = [writer.register_channel(f"/c{k}", "cdr", schema) for k in range(2)]
+    payloads = np.arange(12 * 9, dtype=np.uint8).reshape(12, 9)
+    times = np.arange(12, dtype=np.uint64) * 7 + 3
+    for start in range(0, 12, 5):
+        rows = slice(start, start + 5)
+        channel = channels[start // 5 % 2]
+        if batched:
+            sequences = np.arange(12, dtype=np.uint32)[rows]
+            writer.add_messages(channel, times[rows], sequences, payloads[rows])  # type: ignore[attr-defined]
+        else:
+            for k in range(start, min(start + 5, 12)):
+                writer.add_message(channel, int(times[k]), bytes(payloads[k]), int(times[k]), k)
+    writer.finish()  # type: ignore[no-untyped-call]
+    return stream.getvalue()
+
+
+def test_chunks_close_after_the_same_message_as_mcaps() -> None:
+    """For every chunk size around the message boundaries, batches close chunks where mcap does."""
+    for chunk_size in range(1, 700):
+        batched = _mcap_bytes(mcapfile._BulkWriter, chunk_size, batched=True)
+        assert batched == _mcap_bytes(_PlainWriter, chunk_size, batched=False), chunk_size
+
+
+def test_batches_continue_sequences_and_counts(tmp_path: Path) -> None:
+    """Sequence numbers run on across single and batch writes of a topic; counts add up."""
+    out = tmp_path / "take.mcap"
+    with RecordingWriter(out) as writer:
+        writer.write("/pose", "geometry_msgs/msg/PoseStamped", {}, 5)
+        n = writer.write_pose_stamped(
+            "/pose", [6, 7, 8], "base", np.zeros((3, 3)), np.zeros((3, 4))
+        )
+        assert n == 3 and writer.message_count == 4
+        assert writer.write_wrench_stamped("/w", [], "", np.zeros((0, 3)), np.zeros((0, 3))) == 0
+        writer.write("/pose", "geometry_msgs/msg/PoseStamped", {}, 9)
+    items = _messages(out, False)
+    assert [(topic, t, seq) for topic, t, _, seq, _ in items] == [
+        ("/pose", t, t - 5) for t in range(5, 10)
+    ]
+    found = summary(out)
+    assert found.statistics is not None
+    assert found.statistics.message_count == 5
+    assert {c.topic for c in found.channels.values()} == {"/pose", "/w"}
+
+
+@pytest.mark.parametrize(
+    "log_times", [np.array([1, -2]), np.array([1.0, 2.0]), np.array([1, 2, 3]), np.zeros((2, 1))]
+)
+def test_batch_log_times_are_checked(tmp_path: Path, log_times: np.ndarray) -> None:
+    """Negative, non-integer or wrongly shaped batch log times raise InputError."""
+    with RecordingWriter(tmp_path / "take.mcap") as writer:
+        channel = writer.channel("/status", "std_msgs/msg/String")
+        with pytest.raises(InputError, match="log_times_ns"):
+            writer._add_many(channel, log_times, [_STRING({"data": "a"})] * 2)
+        assert writer.message_count == 0
+
+
+def test_batch_topic_type_conflict_is_refused(tmp_path: Path) -> None:
+    """A batch write to a topic registered with another type raises InputError."""
+    with RecordingWriter(tmp_path / "take.mcap") as writer:
+        writer.channel("/tf", "std_msgs/msg/String")
+        with pytest.raises(InputError, match="already registered"):
+            writer.write_tf("/tf", [0], ["a"], ["b"], np.zeros((1, 1, 3)), np.zeros((1, 1, 4)))
+
+
+@pytest.mark.parametrize("break_mcap", ["method", "state"])
+def test_unknown_mcap_internals_fail_loudly(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, break_mcap: str
+) -> None:
+    """An mcap Writer without the internals used raises a clear RuntimeError and leaves no file."""
+    if break_mcap == "method":
+        monkeypatch.delattr(Writer, "_Writer__finalize_chunk")
+    else:
+        original = Writer.__init__
+
+        def without_chunk_indexes(self: Writer, *args: Any, **kwargs: Any) -> None:
+            original(self, *args, **kwargs)
+            del self._Writer__chunk_indices  # type: ignore[attr-defined]
+
+        monkeypatch.setattr(Writer, "__init__", without_chunk_indexes)
+    with pytest.raises(RuntimeError, match=r"mcap>=1\.2,<2") as info:
+        RecordingWriter(tmp_path / "take.mcap")
+    assert "_Writer__" in str(info.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_error_in_the_chunk_thread_aborts_cleanly(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A failed chunk write (disk full) surfaces as InputError; no file or thread is left."""
+
+    def disk_full(self: Any, data: bytes) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(mcapfile._BulkWriter, "_emit", disk_full)
+    stamps, position, _ = _joint_data(6)
+    writer = RecordingWriter(tmp_path / "take.mcap", chunk_size=1000)
+    writer.write_joint_states("/joint_states", stamps, PANDA, position)  # closes a chunk
+    with pytest.raises(InputError, match="No space left on device"):
+        writer.finish()
+    assert list(tmp_path.iterdir()) == []
+    assert not [t for t in threading.enumerate() if t.name.startswith("labanrec-mcap")]
+
+
+def test_abort_stops_the_chunk_thread(tmp_path: Path) -> None:
+    """Aborting with chunks queued leaves neither a file nor the worker thread."""
+    stamps, position, _ = _joint_data(300)
+    writer = RecordingWriter(tmp_path / "take.mcap", chunk_size=2000)
+    writer.write_joint_states("/joint_states", stamps, PANDA, position)
+    writer.abort()
+    assert list(tmp_path.iterdir()) == []
+    assert not [t for t in threading.enumerate() if t.name.startswith("labanrec-mcap")]
+
+
+def test_rosbags_reads_batched_topics(tmp_path: Path) -> None:
+    """rosbags deserialises batch-written TFMessage, PoseStamped and WrenchStamped values."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out = tmp_path / "take.mcap"
+    stamps = STAMP0_NS + np.arange(4, dtype=np.int64) * 10_000_000
+    translation = np.arange(24, dtype=float).reshape(4, 2, 3)
+    rotation = np.tile([0.0, 0.0, 0.6, 0.8], (4, 2, 1))
+    with RecordingWriter(out) as writer:
+        writer.write_tf("/tf", stamps, ["panda_link0", "panda_link1"],
+                        ["panda_link1", "panda_link2"], translation, rotation)  # fmt: skip
+        writer.write_pose_stamped("/pose", stamps, "panda_link0", translation[:, 0], rotation[:, 0])
+        writer.write_wrench_stamped("/wrench", stamps, "", translation[:, 1], -translation[:, 0])
+    with AnyReader([out], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        decoded: dict[str, list[tuple[int, Any]]] = {}
+        for connection, timestamp, raw in reader.messages():
+            decoded.setdefault(connection.topic, []).append(
+                (timestamp, reader.deserialize(raw, connection.msgtype))
+            )
+    assert [t for t, _ in decoded["/tf"]] == stamps.tolist()
+    last = decoded["/tf"][3][1].transforms[1]
+    assert (last.header.frame_id, last.child_frame_id) == ("panda_link1", "panda_link2")
+    assert last.header.stamp.sec * 10**9 + last.header.stamp.nanosec == stamps[3]
+    assert (last.transform.translation.z, last.transform.rotation.w) == (23.0, 0.8)
+    pose = decoded["/pose"][2][1]
+    assert (pose.header.frame_id, pose.pose.position.y, pose.pose.orientation.z) == (
+        "panda_link0", 13.0, 0.6,
+    )  # fmt: skip
+    wrench = decoded["/wrench"][1][1].wrench
+    assert (wrench.force.x, wrench.torque.z) == (9.0, -8.0)
+
+
+@pytest.mark.skipif(
+    not _rerun_has_mcap_check(), reason="the installed rerun CLI has no 'rerun mcap check'"
+)
+def test_rerun_mcap_check_accepts_batched_recording(tmp_path: Path) -> None:
+    """'rerun mcap check --full' reports no issue for a file of batch writes and small chunks."""
+    subprocess.run(["rerun", "analytics", "disable"], capture_output=True, timeout=60, check=False)
+    out = tmp_path / "take.mcap"
+    _write_batches(out, chunk_size=4096)
+    result = subprocess.run(
+        ["rerun", "mcap", "check", "--full", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+# --------------------------------------------------------------------------- recording
+
+
+def test_recorded_take_has_batched_topics_at_their_rates(tmp_path: Path) -> None:
+    """labanrec.record writes /tf at 50 Hz, the hand at 100 Hz, stamps equal to log times."""
+    import labanrec
+    from labanrec.transforms import link_transforms, urdf_joints
+
+    out = tmp_path / "angry.mcap"
+    result = labanrec.record(labanrec.RecordConfig(labanrec.get_expression("angry"), out))
+    moving = tuple(j for j in urdf_joints() if not j.is_fixed)
+    log_times, joints = read_joint_states(out)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from mcap_ros2.reader import read_ros2_messages
+
+        by_topic: dict[str, list[Any]] = {}
+        for item in read_ros2_messages(str(out)):
+            by_topic.setdefault(item.channel.topic, []).append(item)
+    duration_s = result.duration_s
+    assert abs(len(by_topic["/tf"]) - 50 * duration_s) <= 2
+    assert len(by_topic["/virtual_hand/pose"]) == len(by_topic["/virtual_hand/wrench"])
+    assert abs(len(by_topic["/virtual_hand/pose"]) - 100 * duration_s) <= 2
+    for topic in ("/virtual_hand/pose", "/virtual_hand/wrench"):
+        for item in by_topic[topic]:
+            stamp = item.ros_msg.header.stamp
+            assert stamp.sec * 10**9 + stamp.nanosec == item.log_time_ns
+            assert item.ros_msg.header.frame_id == "panda_link0"
+    pose = by_topic["/virtual_hand/pose"][5].ros_msg.pose.orientation
+    assert (pose.x, pose.y, pose.z, pose.w) == (0.0, 0.0, 0.0, 1.0)
+    torque = by_topic["/virtual_hand/wrench"][5].ros_msg.wrench.torque
+    assert (torque.x, torque.y, torque.z) == (0.0, 0.0, 0.0)
+    row = {int(t): k for k, t in enumerate(log_times.tolist())}
+    tf = [item for item in by_topic["/tf"] if item.log_time_ns in row][1:40]
+    q = joints.position[[row[item.log_time_ns] for item in tf]]
+    translation, rotation = link_transforms(q, moving)
+    for k, item in enumerate(tf):
+        transforms = item.ros_msg.transforms
+        assert [(t.header.frame_id, t.child_frame_id) for t in transforms] == [
+            (j.parent, j.child) for j in moving
+        ]
+        for j, t in enumerate(transforms):
+            stamp = t.header.stamp
+            assert stamp.sec * 10**9 + stamp.nanosec == item.log_time_ns
+            got = np.array([t.transform.translation.x, t.transform.translation.y,
+                            t.transform.translation.z])  # fmt: skip
+            np.testing.assert_allclose(got, translation[k, j], atol=1e-12)
+            r = t.transform.rotation
+            quaternion = np.array([r.x, r.y, r.z, r.w])
+            same = min(np.abs(quaternion - rotation[k, j]).max(),
+                       np.abs(quaternion + rotation[k, j]).max())  # fmt: skip
+            assert same < 1e-12  # the same rotation (q and -q)
+
+
+def test_block_writer_transforms_match_pinocchio() -> None:
+    """The recorder's vectorised /tf transforms equal link_transforms (quaternions up to sign)."""
+    from labanrec.record import _BlockWriter
+    from labanrec.transforms import link_transforms, urdf_joints
+
+    block_writer = _BlockWriter.__new__(_BlockWriter)
+    block_writer.moving = tuple(j for j in urdf_joints() if not j.is_fixed)
+    assert block_writer._moving_kinematics() is not None  # the fast path is in use
+    block_writer._kinematics = block_writer._moving_kinematics()
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-3.0, 3.0, size=(500, 9))
+    q[:, 7:] = rng.uniform(0.0, 0.04, size=(500, 2))
+    translation, rotation = block_writer._moving_transforms(q)
+    expected_t, expected_r = link_transforms(q, block_writer.moving)
+    np.testing.assert_allclose(translation, expected_t, rtol=0, atol=1e-12)
+    sign = np.where(np.sum(rotation * expected_r, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    np.testing.assert_allclose(rotation * sign, expected_r, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(rotation, axis=-1), 1.0, atol=1e-12)

@@ -1,0 +1,163 @@
+"""`labanrec annotate`: exit codes, the annotated file, and bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+
+from labanrec import mcapfile, robot
+from labanrec.mcapfile import RecordingWriter
+
+from .conftest import RECORDINGS, SCHEMAS
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "labanrec", "annotate", *args],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+
+
+def _one_line(proc: subprocess.CompletedProcess[str]) -> str:
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    return lines[0]
+
+
+@pytest.fixture
+def shy(tmp_path: Path) -> Path:
+    """A copy of the shipped Shy recording in a scratch folder."""
+    return Path(shutil.copy(RECORDINGS / "shy.mcap", tmp_path / "shy.mcap"))
+
+
+def test_annotate_writes_the_annotated_file(shy: Path) -> None:
+    """Exit 0; input untouched; output holds all input records, labels and metadata."""
+    before = shy.read_bytes()
+    proc = _run(str(shy))
+    assert proc.returncode == 0, proc.stderr
+    assert "check shy: ok" in proc.stdout
+    assert shy.read_bytes() == before
+    out = shy.with_name("shy.annotated.mcap")
+    source, annotated = mcapfile.summary(shy), mcapfile.summary(out)
+    assert source.statistics is not None and annotated.statistics is not None
+    topics = {c.topic for c in annotated.channels.values()}
+    assert {c.topic for c in source.channels.values()} | {"/laban/annotation"} == topics
+    for cid, channel in source.channels.items():
+        new_id = next(c.id for c in annotated.channels.values() if c.topic == channel.topic)
+        assert (
+            annotated.statistics.channel_message_counts[new_id]
+            == source.statistics.channel_message_counts[cid]
+        )
+    meta = mcapfile.read_metadata(out)
+    assert "labanrec.session" in meta
+    schema = json.loads((SCHEMAS / "json" / "labanrec.annotation.schema.json").read_text())
+    jsonschema.validate(meta["labanrec.annotation"], schema)
+    assert meta["labanrec.annotation"]["passed"] is True
+    message_schema = json.loads((SCHEMAS / "json" / "laban.annotation.schema.json").read_text())
+    from mcap.reader import make_reader
+
+    kinds = set()
+    with open(out, "rb") as stream:
+        for _s, _c, message in make_reader(stream).iter_messages(topics=["/laban/annotation"]):
+            payload = json.loads(message.data)
+            jsonschema.validate(payload, message_schema)
+            assert message.log_time == payload["start_ns"]
+            kinds.add(payload["kind"])
+    assert kinds == {"label", "movement", "waypoint"}
+    t_in, js_in = mcapfile.read_joint_states(shy)
+    t_out, js_out = mcapfile.read_joint_states(out)
+    assert np.array_equal(t_in, t_out) and np.array_equal(js_in.position, js_out.position)
+
+
+def test_expect_mismatch_exits_one_and_lists_violations(shy: Path) -> None:
+    """--expect of another expression exits 1 and names each violated feature."""
+    proc = _run(str(shy), "--expect", "happy", "--no-write", "--json")
+    assert proc.returncode == 1
+    report = json.loads(proc.stdout)
+    assert report["passed"] is False
+    assert {v["feature"] for v in report["violations"]} == {"time", "space", "flow", "shape_form"}
+    assert report["best_matches"][0]["expression"] == "shy"
+    assert not shy.with_name("shy.annotated.mcap").exists()
+
+
+def test_existing_output_needs_force(shy: Path) -> None:
+    """An existing annotated file is not overwritten without --force."""
+    out = shy.with_name("shy.annotated.mcap")
+    out.write_bytes(b"keep")
+    proc = _run(str(shy))
+    assert proc.returncode == 2 and "--force" in _one_line(proc)
+    assert out.read_bytes() == b"keep"
+    assert _run(str(shy), "--force").returncode == 0
+
+
+def test_thresholds_override(shy: Path, tmp_path: Path) -> None:
+    """A thresholds file overrides the table: an absurd Time threshold flips the label."""
+    table = tmp_path / "th.toml"
+    table.write_text("sudden_mean_speed_m_s = 0.01\n")
+    proc = _run(str(shy), "--thresholds", str(table), "--no-write", "--json")
+    assert proc.returncode == 1
+    assert json.loads(proc.stdout)["labels"]["time"]["value"] == "sudden"
+    table.write_text("no_such_threshold = 1\n")
+    proc = _run(str(shy), "--thresholds", str(table), "--no-write")
+    assert proc.returncode == 2 and "no_such_threshold" in _one_line(proc)
+
+
+def _write_joint_file(path: Path, names, q, stamps_ns) -> None:  # type: ignore[no-untyped-def]
+    with RecordingWriter(path) as writer:
+        writer.write_joint_states("/joint_states", stamps_ns, names, q)
+
+
+def test_fr3_names_and_extra_joints(tmp_path: Path) -> None:
+    """Joints renamed fr3_jointN, with an extra joint, give the same labels."""
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "angry.mcap")
+    q = np.hstack([batch.position[:, :7], np.zeros((len(batch), 1))])
+    names = [f"fr3_joint{i}" for i in range(1, 8)] + ["conveyor"]
+    path = tmp_path / "fr3.mcap"
+    _write_joint_file(path, names, q, batch.stamps_ns)
+    proc = _run(str(path), "--expect", "angry", "--no-write", "--json")
+    report = json.loads(proc.stdout)
+    assert proc.returncode == 0, report["violations"]
+
+
+def _bad_files(tmp_path: Path) -> dict[str, Path]:
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "angry.mcap")
+    files = {}
+    files["not an MCAP"] = tmp_path / "text.mcap"
+    files["not an MCAP"].write_text("hello, world\n")
+    data = (RECORDINGS / "angry.mcap").read_bytes()
+    files["truncated"] = tmp_path / "truncated.mcap"
+    files["truncated"].write_bytes(data[: len(data) // 2])
+    files["no JointState"] = tmp_path / "nojoints.mcap"
+    with RecordingWriter(files["no JointState"]) as writer:
+        writer.write("/chatter", "std_msgs/msg/String", {"data": "hi"}, 1)
+    files["six joints"] = tmp_path / "six.mcap"
+    _write_joint_file(files["six joints"], robot.ARM_JOINT_NAMES[:6],
+                      batch.position[:, :6], batch.stamps_ns)  # fmt: skip
+    nan = batch.position.copy()
+    nan[100, 2] = np.nan
+    files["NaN"] = tmp_path / "nan.mcap"
+    _write_joint_file(files["NaN"], robot.JOINT_NAMES, nan, batch.stamps_ns)
+    backwards = batch.stamps_ns + 10_000_000_000
+    backwards[200:] -= 500_000_000
+    files["time backwards"] = tmp_path / "backwards.mcap"
+    _write_joint_file(files["time backwards"], robot.JOINT_NAMES, batch.position, backwards)
+    return files
+
+
+def test_bad_input_exits_two_with_one_line(tmp_path: Path) -> None:
+    """Each unusable file gives exit 2, one line naming the file, and nothing written."""
+    for problem, path in _bad_files(tmp_path).items():
+        before = sorted(p.name for p in tmp_path.iterdir())
+        proc = _run(str(path))
+        assert proc.returncode == 2, (problem, proc.stdout, proc.stderr)
+        line = _one_line(proc)
+        assert str(path) in line, (problem, line)
+        assert sorted(p.name for p in tmp_path.iterdir()) == before, problem
