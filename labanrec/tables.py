@@ -67,9 +67,32 @@ def teaching_table_markdown(table: TeachingTable = TEACHING_TABLE) -> str:
     return "\n".join(rows)
 
 
+def thresholds_table_markdown() -> str:
+    """The threshold table (labanrec/thresholds.py), with each entry's documentation."""
+    import inspect
+
+    from labanrec.thresholds import DEFAULT_THRESHOLDS, Thresholds
+
+    doc = inspect.getdoc(Thresholds) or ""
+    entries: dict[str, str] = {}
+    current = None
+    for line in doc.split("Attributes:", 1)[-1].splitlines():
+        match = re.match(r"^    (\w+): (.*)$", line)
+        if match:
+            current = match.group(1)
+            entries[current] = match.group(2).strip()
+        elif current and line.startswith("        "):
+            entries[current] += " " + line.strip()
+    rows = ["| threshold | value | meaning |", "|---|---|---|"]
+    for key, value in DEFAULT_THRESHOLDS.as_dict().items():
+        rows.append(f"| `{key}` | {value} | {entries.get(key, '')} |")
+    return "\n".join(rows)
+
+
 SECTIONS = {
     "expression-table": expression_table_markdown,
     "teaching-table": teaching_table_markdown,
+    "thresholds-table": thresholds_table_markdown,
 }
 
 

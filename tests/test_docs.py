@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import re
 
-from labanrec.tables import expression_table_markdown, teaching_table_markdown
+from labanrec.tables import (
+    expression_table_markdown,
+    teaching_table_markdown,
+    thresholds_table_markdown,
+)
 
 from .conftest import ROOT
 
@@ -20,6 +24,7 @@ def test_readme_tables_match_the_code() -> None:
     readme = (ROOT / "README.md").read_text()
     assert _section(readme, "expression-table") == expression_table_markdown()
     assert _section(readme, "teaching-table") == teaching_table_markdown()
+    assert _section(readme, "thresholds-table") == thresholds_table_markdown()
 
 
 def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_command() -> None:
