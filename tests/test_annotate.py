@@ -136,3 +136,18 @@ def test_synthetic_backward_steps_are_counted(steps: int) -> None:
     assert sum(len(m.retreats) for m in annotation.movements) == steps
     assert annotation.labels["directional"].value == "spoke-like"
     assert annotation.labels["space"].value == "direct"
+
+
+@pytest.mark.parametrize("name", ["shy", "happy", "arc-like-hesitant"])
+def test_slow_jittery_recording_with_a_gap(name: str) -> None:
+    """At 20 Hz with +/-20 % timing jitter and a 0.3 s gap, the labels are unchanged."""
+    trajectory = load_trajectory(RECORDINGS / f"{name}.mcap")
+    reference = annotate(RECORDINGS / f"{name}.mcap").label_values()
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, trajectory.time_s[-1], 1 / 20)
+    t = np.sort(np.clip(t + rng.uniform(-0.01, 0.01, len(t)), 0.0, trajectory.time_s[-1]))
+    t = t[~((t > 0.1) & (t < 0.4))]
+    q = np.stack([np.interp(t, trajectory.time_s, c) for c in trajectory.q_rad.T], axis=1)
+    annotation = annotate((t, q))
+    assert annotation.label_values() == reference
+    assert annotation.summary["gaps"] == 1.0
