@@ -25,7 +25,9 @@ def main() -> None:
         print(f"\n{feature}: {first.descriptor}, threshold {first.threshold:.4g}")
         for name, annotation in rows.items():
             label = annotation.labels[feature]
-            print(f"  {name:<21} {label.value:<11} {label.measured:>9.4g}  margin {label.margin:.3g}")
+            print(
+                f"  {name:<21} {label.value:<11} {label.measured:>9.4g}  margin {label.margin:.3g}"
+            )
     failed = [name for name, a in rows.items() if not a.passed]
     print("\nall six match the paper's table" if not failed else f"\nmismatch: {failed}")
 
