@@ -22,6 +22,7 @@ from labanrec.expressions import (
     load_expression_file,
 )
 from labanrec.record import RecordConfig, RecordResult, record
+from labanrec.retime import RetimeRequest, retime
 
 __all__ = [
     "BUILTIN_EXPRESSIONS",
@@ -30,9 +31,11 @@ __all__ = [
     "LabanrecError",
     "RecordConfig",
     "RecordResult",
+    "RetimeRequest",
     "__version__",
     "annotate",
     "get_expression",
     "load_expression_file",
     "record",
+    "retime",
 ]

@@ -312,6 +312,7 @@ def annotate(
     """
     waypoints = names = None
     session_expression: str | None = None
+    session_effort: dict[str, object] | None = None
     if isinstance(source, JointTrajectory):
         trajectory = source
     elif isinstance(source, tuple):
@@ -331,6 +332,11 @@ def annotate(
         expression_meta = session.get("expression") if session else None
         if isinstance(expression_meta, dict):
             session_expression = str(expression_meta.get("name"))
+        retimed = mcapfile.read_metadata(source).get("labanrec.retime")
+        if session_expression and retimed and isinstance(retimed.get("expected_effort"), dict):
+            retimed_effort = retimed["expected_effort"]
+            assert isinstance(retimed_effort, dict)
+            session_effort = retimed_effort
     if trajectory.duration_s < 0.5:
         raise InputError(
             f"recording too short ({trajectory.duration_s:.2f} s)", path=trajectory.source
@@ -456,6 +462,8 @@ def annotate(
     matches = best_matches(annotation)
     if expected_name is not None:
         expression = expect if isinstance(expect, Expression) else _expression(expected_name)
+        if expect is None and session_effort is not None:
+            expression = _with_effort(expression, session_effort)
         return Annotation(
             **{
                 **annotation.__dict__,
@@ -465,6 +473,17 @@ def annotate(
             }
         )
     return Annotation(**{**annotation.__dict__, "best_matches": matches})
+
+
+def _with_effort(expression: Expression, effort: dict[str, object]) -> Expression:
+    """The expression with the Effort a retiming asked for (``labanrec.retime``)."""
+    from dataclasses import replace
+
+    from labanrec.laban import Flow, Time
+
+    time = Time.parse(str(effort.get("time", expression.effort.time.value)))
+    flow = Flow.parse(str(effort.get("flow", expression.effort.flow.value)))
+    return replace(expression, effort=replace(expression.effort, time=time, flow=flow))
 
 
 def _expression(name: str) -> Expression:

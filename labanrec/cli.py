@@ -224,6 +224,84 @@ def annotate(
 
 
 @cli.command()
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="MCAP to write (default: FILE's stem + .retimed.mcap).",
+)
+@click.option(
+    "--time",
+    "time_pole",
+    type=click.Choice(["sustained", "sudden"]),
+    help="Laban Time at the default paces (sustained 0.10 m/s, sudden 0.24 m/s).",
+)
+@click.option(
+    "--duration",
+    "duration_s",
+    type=float,
+    help="New duration in seconds (of the whole trajectory, or of --movement).",
+)
+@click.option("--speed", type=float, help="Speed factor (2 = twice as fast).")
+@click.option(
+    "--movement",
+    "movements",
+    type=int,
+    multiple=True,
+    help="Change only this movement (1-based; repeat for several).",
+)
+@click.option(
+    "--flow",
+    type=click.Choice(["bound", "free"]),
+    help="Laban Flow: bound (rest at each waypoint) or free (--waypoints N).",
+)
+@click.option("--waypoints", type=int, help="Waypoints per movement for --flow free (> 2).")
+@click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
+@click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+def retime(
+    file: Path,
+    output: Path | None,
+    time_pole: str | None,
+    duration_s: float | None,
+    speed: float | None,
+    movements: tuple[int, ...],
+    flow: str | None,
+    waypoints: int | None,
+    topic: str,
+    force: bool,
+) -> None:
+    """Change how FILE unfolds in time (Laban Time and Flow) with Ruckig, inside the limits.
+
+    The path stays; the time law along it changes. A request the Panda's limits cannot
+    meet exits 2 with the shortest feasible duration.
+    """
+    from labanrec.laban import Flow, Time
+    from labanrec.retime import RetimeRequest
+    from labanrec.retime import retime as run_retime
+
+    request = RetimeRequest(
+        time=Time.parse(time_pole) if time_pole else None,
+        duration_s=duration_s,
+        speed=speed,
+        movements=movements,
+        flow=Flow.parse(flow) if flow else None,
+        waypoints=waypoints,
+    )
+    target = output or file.with_name(f"{file.stem}.retimed.mcap")
+    result = run_retime(file, target, request, force=force, topic=topic)
+    ratios = ", ".join(f"{k} {v:.2f}" for k, v in result.limit_ratios.items())
+    click.echo(f"wrote {target}: {result.duration_s:.2f} s; peak share of the limits: {ratios}")
+    for segment in result.segments:
+        if segment.kind == "movement":
+            click.echo(
+                f"  movement {segment.index} {segment.label}: "
+                f"{segment.src_end_s - segment.src_start_s:.2f} s -> {segment.duration_s:.2f} s "
+                f"({segment.flow}, {len(segment.waypoint_params) + 2} waypoints)"
+            )
+
+
+@cli.command()
 @click.option(
     "-o",
     "--output",

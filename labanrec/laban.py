@@ -15,13 +15,14 @@ LaViers 2020 for the Effort factors:
 from __future__ import annotations
 
 import enum
+from typing import Self
 
 
 class _Term(enum.Enum):
     """An enum whose values are the lower-case spelling used in files."""
 
     @classmethod
-    def parse(cls, text: str) -> _Term:
+    def parse(cls, text: str) -> Self:
         """Parse the file spelling (case-insensitive; '_' and ' ' read as '-')."""
         key = str(text).strip().lower().replace("_", "-").replace(" ", "-")
         for member in cls:

@@ -400,21 +400,36 @@ class _BlockWriter:
         message = {"header": {"stamp": _stamp(0.0), "frame_id": BASE_FRAME}, "poses": poses}
         self.writer.write("/waypoints", "geometry_msgs/msg/PoseArray", message, 0)
 
-    def block(self, block: SimBlock, step0: int) -> None:
+    def joints(
+        self, time_s: FloatArray, q: FloatArray, dq: FloatArray, effort: FloatArray, step0: int
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Write /joint_states and /tf for consecutive physics steps (shared with retime).
+
+        Returns:
+            The steps' indices and their stamps (ns), for the caller's own topics.
+        """
         writer = self.writer
-        steps = step0 + 1 + np.arange(len(block))
-        stamps_ns = np.round(block.time_s * 1e9).astype(np.int64)
-        q, dq, effort = block.q_rad, block.dq_rad_s, block.effort
+        steps = step0 + 1 + np.arange(len(time_s))
+        stamps_ns = np.round(np.asarray(time_s) * 1e9).astype(np.int64)
         if self.joint_decimation == 1:  # every physics step: no copies
             writer.write_joint_states("/joint_states", stamps_ns, robot.JOINT_NAMES, q, dq, effort)
         else:
             pick = np.flatnonzero(steps % self.joint_decimation == 0)
-            writer.write_joint_states("/joint_states", stamps_ns[pick], robot.JOINT_NAMES,
-                                      q[pick], dq[pick], effort[pick])  # fmt: skip
+            writer.write_joint_states(
+                "/joint_states", stamps_ns[pick], robot.JOINT_NAMES, q[pick], dq[pick], effort[pick]
+            )
         tf_pick = np.flatnonzero(steps % self.tf_decimation == 0)
         if len(tf_pick):
             trans, rot = self._moving_transforms(q[tf_pick])
             writer.write_tf("/tf", stamps_ns[tf_pick], self.parents, self.children, trans, rot)
+        self.recorded_s = float(time_s[-1])
+        return steps, stamps_ns
+
+    def block(self, block: SimBlock, step0: int) -> None:
+        writer = self.writer
+        steps, stamps_ns = self.joints(
+            block.time_s, block.q_rad, block.dq_rad_s, block.effort, step0
+        )
         hand = np.flatnonzero(steps % self.hand_decimation == 0)
         if len(hand):
             n = len(hand)
@@ -423,7 +438,6 @@ class _BlockWriter:
                                       block.hand_m[hand], identity)  # fmt: skip
             writer.write_wrench_stamped("/virtual_hand/wrench", stamps_ns[hand], BASE_FRAME,
                                         block.hand_force_n[hand], np.zeros((n, 3)))  # fmt: skip
-        self.recorded_s = float(block.time_s[-1])
 
 
 def record(

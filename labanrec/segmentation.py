@@ -208,8 +208,13 @@ def via_points(
         return ()
     margin = max(int(round(0.15 / kin.dt_s)), 1)
     excluded = np.zeros(len(speed), dtype=bool)
+    lookback = max(int(round(1.0 / kin.dt_s)), 1)
     for r in retreats:
-        a = max(r.start - start - 2 * margin, 0)
+        # The episode begins where the forward motion halted before backing off: the
+        # slowest sample in the second before the retreat is detected.
+        first = max(r.start - start - lookback, 0)
+        halt = first + int(np.argmin(speed[first : r.start - start + 1]))
+        a = max(min(halt, r.start - start) - margin, 0)
         b = min(r.advance_end - start + margin, len(speed) - 1)
         excluded[a : b + 1] = True
     if excluded.all():

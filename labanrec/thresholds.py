@@ -64,7 +64,7 @@ class Thresholds:
             samples shows it.
     """
 
-    sudden_mean_speed_m_s: float = 0.25
+    sudden_mean_speed_m_s: float = 0.2
     direct_min_straightness: float = 0.85
     free_min_waypoints: int = 3
     strong_max_wrist_range_deg: float = 1.0

@@ -1,0 +1,137 @@
+"""The retimed recording: the recording layout, plus what the retiming asked and did.
+
+``labanrec retime IN -o OUT`` writes the recording layout of :mod:`labanrec.record`
+(``/joint_states`` at the 1 kHz control rate, ``/tf``, ``/tf_static``,
+``/robot_description``, ``/waypoints``, ``/scene/markers``), the source's
+``labanrec.session`` metadata (so the annotator knows the waypoints and the expression),
+and a ``labanrec.retime`` metadata record: the request, the segments with their old and
+new durations, the waypoints passed (output time, source time, joint configuration),
+the largest velocity, acceleration and jerk over their limits, the expected Effort after
+the retiming, and the source file's name and SHA-256. The virtual hand's topics are not
+carried over: the retimed motion had no hand.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from labanrec import __version__, mcapfile, robot
+from labanrec.annotation_file import sha256_of
+from labanrec.mcapfile import RecordingWriter
+from labanrec.record import SESSION_METADATA, _BlockWriter
+from labanrec.retime import (
+    CONTROL_RATE_HZ,
+    LIMIT_MARGIN,
+    PACES_M_S,
+    RetimedTrajectory,
+    RetimeRequest,
+)
+
+RETIME_METADATA = "labanrec.retime"
+RETIME_SCHEMA_VERSION = 1
+BLOCK = 2000
+
+
+def read_waypoints(source: Path) -> tuple[Any, list[str] | None]:
+    """The waypoints (and their line names) of a labanrec recording, or (None, None)."""
+    session = mcapfile.read_metadata(source).get(SESSION_METADATA)
+    if not session or not isinstance(session.get("waypoints"), dict):
+        return None, None
+    wp = session["waypoints"]
+    assert isinstance(wp, dict)
+    points = np.asarray(wp.get("positions_m"), dtype=np.float64)
+    names = [str(n) for n in wp.get("order", [])]
+    if points.ndim != 2 or points.shape[1] != 3 or len(names) != len(points):
+        return None, None
+    return points, names
+
+
+def _inverse_dynamics(q: Any, dq: Any, dt_s: float) -> Any:
+    """Joint torques (N, 7) the motion needs (Pinocchio RNEA; gravity included)."""
+    import pinocchio as pin
+
+    kin = robot.kinematics()
+    ddq = np.gradient(dq, dt_s, axis=0)
+    out = np.empty((len(q), 9))
+    full_q, full_v, full_a = kin.full_q(np.zeros(7)), np.zeros(9), np.zeros(9)
+    for i in range(len(q)):
+        full_q[:7], full_v[:7], full_a[:7] = q[i], dq[i], ddq[i]
+        out[i] = pin.rnea(kin.model, kin.data, full_q, full_v, full_a)
+    return out
+
+
+def retime_metadata(
+    source: Path, request: RetimeRequest, result: RetimedTrajectory, session: dict[str, object]
+) -> dict[str, object]:
+    """The ``labanrec.retime`` metadata record."""
+    effort = {}
+    expression = session.get("expression") if session else None
+    if isinstance(expression, dict) and isinstance(expression.get("effort"), dict):
+        effort = dict(expression["effort"])
+    if request.time is not None:
+        effort["time"] = request.time.value
+    if request.flow is not None:
+        effort["flow"] = request.flow.value
+    return {
+        "schema_version": RETIME_SCHEMA_VERSION,
+        "labanrec_version": __version__,
+        "source": source.name,
+        "source_sha256": sha256_of(source),
+        "request": request.as_dict(),
+        "paces_m_s": {k.value: v for k, v in PACES_M_S.items()},
+        "limit_margin": LIMIT_MARGIN,
+        "control_rate_hz": CONTROL_RATE_HZ,
+        "duration_s": result.duration_s,
+        "segments": [
+            {
+                "kind": s.kind,
+                "movement": s.index,
+                "label": s.label,
+                "source_start_s": s.src_start_s,
+                "source_end_s": s.src_end_s,
+                "source_duration_s": s.src_end_s - s.src_start_s,
+                "duration_s": s.duration_s,
+                "flow": s.flow,
+            }
+            for s in result.segments
+        ],
+        "waypoints": [
+            {"time_s": t, "source_time_s": None if tau != tau else tau, "q_rad": list(q)}
+            for t, tau, q in result.waypoints
+        ],
+        "limit_ratios": result.limit_ratios,
+        "expected_effort": effort,
+    }
+
+
+def write_retimed(
+    source: Path,
+    output: Path,
+    request: RetimeRequest,
+    result: RetimedTrajectory,
+    *,
+    force: bool = False,
+) -> None:
+    """Write the retimed recording."""
+    metadata = mcapfile.read_metadata(source)
+    session = metadata.get(SESSION_METADATA) or {}
+    dt = 1.0 / CONTROL_RATE_HZ
+    with RecordingWriter(output, force=force) as writer:
+        if session:
+            writer.add_metadata(SESSION_METADATA, session)
+        writer.add_metadata(RETIME_METADATA, retime_metadata(source, request, result, session))
+        blocks = _BlockWriter(writer, CONTROL_RATE_HZ, dt)
+        q = np.hstack([result.q_rad, result.finger_m])
+        dq = np.hstack([result.dq_rad_s, np.zeros_like(result.finger_m)])
+        blocks.static(q[0])
+        waypoints, _ = read_waypoints(source)
+        if waypoints is not None:
+            blocks.waypoints(waypoints)
+        effort = _inverse_dynamics(result.q_rad, result.dq_rad_s, dt)
+        # Every control period from t = 0 (the start configuration) to the end.
+        for start in range(0, len(q), BLOCK):
+            part = slice(start, start + BLOCK)
+            blocks.joints(result.time_s[part], q[part], dq[part], effort[part], start - 1)

@@ -1,0 +1,173 @@
+"""`labanrec retime`: Laban Time and Flow changed with Ruckig, inside the Panda's limits."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+
+from labanrec import mcapfile, robot
+from labanrec.annotate import annotate
+from labanrec.laban import Flow, Time
+from labanrec.retime import InfeasibleRequest, RetimeRequest, retime
+from labanrec.trajectory import load_trajectory
+
+from .conftest import EXPRESSION_NAMES, RECORDINGS, SCHEMAS
+
+KEPT = ("space", "weight", "shape_form")
+
+
+def _retime(tmp_path: Path, name: str, request: RetimeRequest, tag: str = "out") -> Path:
+    out = tmp_path / f"{name}.{tag}.mcap"
+    retime(RECORDINGS / f"{name}.mcap", out, request)
+    return out
+
+
+@pytest.mark.parametrize(
+    ("name", "pole"), [("shy", Time.SUDDEN), ("sad", Time.SUDDEN), ("angry", Time.SUSTAINED),
+                       ("happy", Time.SUSTAINED)],
+)  # fmt: skip
+def test_time_pole_changes_time_and_keeps_space_weight_shape(
+    tmp_path: Path, name: str, pole: Time
+) -> None:
+    """--time flips the Time label; Space, Weight and Shape Form stay the source's."""
+    out = _retime(tmp_path, name, RetimeRequest(time=pole))
+    source, retimed = annotate(RECORDINGS / f"{name}.mcap"), annotate(out)
+    assert retimed.labels["time"].value == pole.value
+    for feature in KEPT:
+        assert retimed.labels[feature].value == source.labels[feature].value, feature
+    assert retimed.passed  # checked against the expression with the new Time
+
+
+@pytest.mark.parametrize("name", ["shy", "angry"])
+def test_flow_free_on_bound(tmp_path: Path, name: str) -> None:
+    """--flow free --waypoints 4 on a Bound recording gives Flow = Free."""
+    out = _retime(tmp_path, name, RetimeRequest(flow=Flow.FREE, waypoints=4))
+    annotation = annotate(out)
+    assert annotation.labels["flow"].value == "free"
+    assert all(m.waypoint_count >= 3 for m in annotation.movements)
+
+
+def test_flow_bound_on_free(tmp_path: Path) -> None:
+    """--flow bound on the Free Happy recording gives Flow = Bound, Space and Shape kept."""
+    out = _retime(tmp_path, "happy", RetimeRequest(flow=Flow.BOUND))
+    source, annotation = annotate(RECORDINGS / "happy.mcap"), annotate(out)
+    assert annotation.labels["flow"].value == "bound"
+    for feature in KEPT:
+        assert annotation.labels[feature].value == source.labels[feature].value
+
+
+def _check_output(path: Path, source: Path) -> None:
+    """The properties every retimed file must have."""
+    times, batch = mcapfile.read_joint_states(path)
+    q = batch.position[:, :7]
+    assert np.all(np.isfinite(batch.position)) and np.all(np.isfinite(batch.velocity))
+    assert np.all(np.diff(times) > 0)
+    dt = float(np.median(np.diff(times))) / 1e9
+    assert abs(dt - 0.001) < 1e-9
+    lim = robot.PANDA_LIMITS
+    v = np.diff(q, axis=0) / dt
+    a = np.diff(v, axis=0) / dt
+    j = np.diff(a, axis=0) / dt
+    assert np.all(np.abs(v) <= lim.dq_max_rad_s)
+    assert np.all(np.abs(a) <= lim.ddq_max_rad_s2)
+    assert np.all(np.abs(j) <= lim.dddq_max_rad_s3)
+    assert robot.check_within_position_limits(q)
+    meta = mcapfile.read_metadata(path)["labanrec.retime"]
+    assert isinstance(meta, dict)
+    src = load_trajectory(source)
+    waypoints = meta["waypoints"]
+    assert isinstance(waypoints, list) and len(waypoints) >= 2
+    for waypoint in waypoints:
+        i = int(np.searchsorted(times, round(waypoint["time_s"] * 1e9)))
+        assert np.max(np.abs(q[i] - np.array(waypoint["q_rad"]))) < 1e-6
+        if waypoint["source_time_s"] is not None:  # a movement's end: a recorded sample
+            k = int(np.argmin(np.abs(src.time_s - waypoint["source_time_s"])))
+            assert np.max(np.abs(q[i] - src.q_rad[k])) < 1e-6
+
+
+@pytest.mark.parametrize("name", EXPRESSION_NAMES)
+def test_random_requests_keep_limits_and_waypoints(tmp_path: Path, name: str) -> None:
+    """Seeded random requests: no NaN, time increasing, waypoints exact, v/a/j in limits."""
+    rng = np.random.default_rng(sum(map(ord, name)))
+    source = RECORDINGS / f"{name}.mcap"
+    duration = load_trajectory(source).duration_s
+    requests = [
+        RetimeRequest(duration_s=float(duration * rng.uniform(0.6, 2.5))),
+        RetimeRequest(speed=float(rng.uniform(0.4, 1.6)), movements=(int(rng.integers(1, 4)),)),
+        RetimeRequest(flow=Flow.FREE, waypoints=int(rng.integers(3, 6))),
+    ]
+    for k, request in enumerate(requests):
+        out = tmp_path / f"{name}.{k}.mcap"
+        try:
+            retime(source, out, request)
+        except InfeasibleRequest as infeasible:
+            assert not out.exists()
+            assert "shortest feasible duration" in str(infeasible)
+            if request.duration_s is None:
+                continue
+            retime(source, out, RetimeRequest(duration_s=infeasible.shortest_s))
+        _check_output(out, source)
+
+
+def test_time_only_keeps_the_end_effector_path(tmp_path: Path) -> None:
+    """A Time-only request keeps the end-effector path within 5 mm of the source's."""
+    out = _retime(tmp_path, "shy", RetimeRequest(time=Time.SUDDEN))
+    kin = robot.kinematics()
+    _, src = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
+    _, dst = mcapfile.read_joint_states(out)
+    source_path = kin.ee_positions(src.position[::2, :7])
+    retimed_path = kin.ee_positions(dst.position[::5, :7])
+    for point in retimed_path:
+        assert np.min(np.linalg.norm(source_path - point, axis=1)) < 0.005
+
+
+def test_metadata_and_layout(tmp_path: Path) -> None:
+    """The output has the recording layout and a labanrec.retime record valid against its schema."""
+    out = _retime(tmp_path, "angry", RetimeRequest(speed=0.3))
+    meta = mcapfile.read_metadata(out)
+    schema = json.loads((SCHEMAS / "json" / "labanrec.retime.schema.json").read_text())
+    jsonschema.validate(meta["labanrec.retime"], schema)
+    assert meta["labanrec.retime"]["source"] == "angry.mcap"
+    assert (
+        meta["labanrec.session"]
+        == mcapfile.read_metadata(RECORDINGS / "angry.mcap")["labanrec.session"]
+    )
+    topics = {c.topic for c in mcapfile.summary(out).channels.values()}
+    assert {"/joint_states", "/tf", "/tf_static", "/robot_description", "/waypoints"} <= topics
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "labanrec", "retime", *args],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+
+
+def test_cli_errors_are_one_line_and_leave_nothing(tmp_path: Path) -> None:
+    """Bad input and infeasible requests exit 2 with one line; nothing is written."""
+    out = tmp_path / "x.mcap"
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("not an mcap")
+    cases = [
+        (str(bad), "--speed", "2"),
+        (str(RECORDINGS / "shy.mcap"), "--duration", "0.5"),
+        (str(RECORDINGS / "shy.mcap"), "--flow", "free"),
+        (str(RECORDINGS / "shy.mcap"), "--speed", "-1"),
+        (str(RECORDINGS / "shy.mcap"), "--speed", "2", "--duration", "3"),
+        (str(RECORDINGS / "shy.mcap"), "--movement", "9", "--speed", "0.5"),
+        (str(RECORDINGS / "shy.mcap"),),
+    ]
+    for args in cases:
+        proc = _cli(*args, "-o", str(out))
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert "Traceback" not in proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.mcap"]
+    proc = _cli(str(RECORDINGS / "shy.mcap"), "--duration", "0.5", "-o", str(out))
+    assert "shortest feasible duration" in proc.stderr
