@@ -315,12 +315,15 @@ def retime(
 @click.option("--force", is_flag=True, help="Overwrite files already in the folder.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def demo(output_dir: Path, seed: int, force: bool, quiet: bool) -> None:
-    """The main job on the embedded default: record and annotate the six expressions."""
-    from labanrec.demo import format_demo, run_demo
+    """The main job on the embedded default: record, annotate and retime the expressions."""
+    from labanrec.demo import format_demo, run_demo, run_retimed_variant
 
     rows = run_demo(output_dir, seed=seed, force=force, progress=not quiet)
-    click.echo(format_demo(rows))
-    if not all(row.ok for row in rows):
+    if not quiet:
+        click.echo("retiming shy to sudden ...", err=True)
+    retimed = run_retimed_variant(output_dir, force=force)
+    click.echo(format_demo(rows, retimed))
+    if not all(row.ok for row in rows) or not retimed.annotation.passed:
         sys.exit(1)
 
 

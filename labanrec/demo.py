@@ -3,7 +3,8 @@
 It records the paper's six expressions into a folder, reads each file back and checks
 it against the teaching protocol and the limits (:mod:`labanrec.checks`), annotates it
 (:mod:`labanrec.annotate`: the Laban labels, checked against the expression, written to
-``<name>.annotated.mcap``), and prints one summary table.
+``<name>.annotated.mcap``), makes one retimed variant (Shy made Sudden with
+:mod:`labanrec.retime`, ``shy.sudden.mcap``) and annotates it too, and prints one summary.
 """
 
 from __future__ import annotations
@@ -81,8 +82,10 @@ def run_demo(
     """
     output_dir = Path(output_dir)
     if not force:
-        for name in BUILTIN_EXPRESSIONS:
-            target = default_output(output_dir / f"{name}.mcap")
+        retimed = output_dir / f"{RETIMED_VARIANT[0]}.{RETIMED_VARIANT[1]}.mcap"
+        for target in [default_output(output_dir / f"{n}.mcap") for n in BUILTIN_EXPRESSIONS] + [
+            retimed
+        ]:
             if target.exists():
                 raise OutputExistsError(
                     "exists (use --force to overwrite, or -o for another folder)", path=target
@@ -98,7 +101,33 @@ def run_demo(
     return rows
 
 
-def format_demo(rows: list[DemoRow]) -> str:
+RETIMED_VARIANT = ("shy", "sudden")
+"""The demo's retimed variant: Shy (Sustained) made Sudden."""
+
+
+@dataclass(frozen=True)
+class RetimedRow:
+    """The demo's retimed variant and its labels."""
+
+    path: Path
+    duration_s: float
+    limit_ratios: dict[str, float]
+    annotation: Annotation
+
+
+def run_retimed_variant(output_dir: Path, *, force: bool = False) -> RetimedRow:
+    """Retime the demo's Shy recording to Sudden and annotate it."""
+    from labanrec.laban import Time
+    from labanrec.retime import RetimeRequest, retime
+
+    name, pole = RETIMED_VARIANT
+    source = Path(output_dir) / f"{name}.mcap"
+    target = Path(output_dir) / f"{name}.{pole}.mcap"
+    result = retime(source, target, RetimeRequest(time=Time.parse(pole)), force=force)
+    return RetimedRow(target, result.duration_s, result.limit_ratios, annotate(target))
+
+
+def format_demo(rows: list[DemoRow], retimed: RetimedRow | None = None) -> str:
     """The demo's summary table: the recording checks, then the Laban labels."""
     header = (
         f"{'expression':<21} {'time s':>6} {'msgs':>6} {'rtf':>5} "
@@ -127,6 +156,18 @@ def format_demo(rows: list[DemoRow]) -> str:
             f"{'ok' if row.annotation.passed else 'FAIL':>6}"
         )
         lines.extend(f"    ! {violation}" for violation in row.annotation.violations)
+    if retimed is not None:
+        v = retimed.annotation.label_values()
+        peaks = ", ".join(f"{k} {x:.2f}" for k, x in retimed.limit_ratios.items())
+        lines.append(
+            f"{retimed.path.stem:<21} {v['time']:<10} {v['flow']:<6} {v['space']:<9} "
+            f"{v['weight']:<7} {v['shape_form']:<11} {v['shape_quality']:<11} "
+            f"{v['directional']:<11} {'ok' if retimed.annotation.passed else 'FAIL':>6}"
+        )
+        lines.append(
+            f"    (labanrec retime {RETIMED_VARIANT[0]}.mcap --time {RETIMED_VARIANT[1]}: "
+            f"{retimed.duration_s:.2f} s, peak share of the limits: {peaks})"
+        )
     if rows:
         folder = rows[0].result.path.parent
         lines.append("")
