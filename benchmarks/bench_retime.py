@@ -51,11 +51,12 @@ def main() -> None:
         for name, expression in BUILTIN_EXPRESSIONS.items():
             pole = Time.SUDDEN if expression.effort.time is Time.SUSTAINED else Time.SUSTAINED
             flow = Flow.BOUND if expression.effort.flow is Flow.FREE else Flow.FREE
-            for label, request in (
+            waypoints = 4 if flow is Flow.FREE else None
+            requests = (
                 (f"--time {pole.value}", RetimeRequest(time=pole)),
-                (f"--flow {flow.value}", RetimeRequest(flow=flow,
-                                                        waypoints=4 if flow is Flow.FREE else None)),
-            ):  # fmt: skip
+                (f"--flow {flow.value}", RetimeRequest(flow=flow, waypoints=waypoints)),
+            )
+            for label, request in requests:
                 best, outcome = float("inf"), ""
                 for k in range(3):
                     out = Path(folder) / f"{name}.{k}.mcap"
