@@ -112,6 +112,7 @@ def record_interactive(config: RecordConfig, *, max_duration_s: float = 600.0) -
                 with viewer.lock():
                     if step % session.controller.decimation == 0:
                         session.controller.update(data)
+                    session.controller.step()
                     # The mouse's force: MuJoCo's perturbation of the selected link.
                     data.xfrc_applied[:] = 0.0
                     mujoco.mjv_applyPerturbForce(model, data, viewer.perturb)
@@ -130,7 +131,7 @@ def record_interactive(config: RecordConfig, *, max_duration_s: float = 600.0) -
                         rows["q"].append(data.qpos[:nq].copy())
                         rows["dq"].append(data.qvel[:nq].copy())
                         rows["act"].append(data.qfrc_actuator[:nq].copy())
-                        rows["ref"].append(session.controller.q_ref_rad.copy())
+                        rows["ref"].append(session.controller.spring_rad.copy())
                         rows["ee"].append(data.site_xpos[ids.ee_site].copy())
                         rows["hand"].append(hand)
                         rows["f"].append(force)

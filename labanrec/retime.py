@@ -89,7 +89,7 @@ KNOT_RATE_HZ = 100.0
 PATH_SMOOTHING_S = 0.01
 """Gaussian low-pass (standard deviation, in recorded time) of a movement's path."""
 
-FLOW_PATH_SMOOTHING_S = 0.12
+FLOW_PATH_SMOOTHING_S = 0.08
 """The low-pass for a Flow change: where the recorded arm changed its posture while its
 end effector paused (at a recorded via point), the change is spread over the motion
 around it, so that a Bound movement does not pause there."""
@@ -403,9 +403,19 @@ class _MovementPath:
         return float(window.min()) if len(window) else float(self.v_limit.min())
 
 
-def _movement_path(
-    src: _SourcePath, a: float, b: float, smoothing_s: float = 0.01
-) -> _MovementPath:
+def robot_arc(q: FloatArray, joint_weight_m: float) -> FloatArray:
+    """Increments of the path parameter between joint samples (N, 7): end-effector arc
+    length plus ``joint_weight_m`` times the joint-space arc length."""
+    n = len(q)
+    every = max(n // 2000, 1)
+    picked = np.arange(0, n, every)
+    ee = robot.kinematics().ee_positions(q[picked])
+    ee = np.stack([np.interp(np.arange(n), picked, c) for c in ee.T], axis=1)
+    ds_ee = np.linalg.norm(np.diff(ee, axis=0), axis=1)
+    return ds_ee + joint_weight_m * np.linalg.norm(np.diff(q, axis=0), axis=1)
+
+
+def _movement_path(src: _SourcePath, a: float, b: float, smoothing_s: float) -> _MovementPath:
     from scipy.interpolate import CubicSpline
     from scipy.ndimage import gaussian_filter1d
 
@@ -416,17 +426,13 @@ def _movement_path(
     q = gaussian_filter1d(raw, sigma, axis=0, mode="nearest")
     u = np.linspace(0.0, 1.0, n)[:, None]
     q = q + (1.0 - u) * (raw[0] - q[0]) + u * (raw[-1] - q[-1])
-    ee = robot.kinematics().ee_positions(q[:: max(n // 2000, 1)])
-    ee = np.stack([np.interp(np.arange(n), np.arange(0, n, max(n // 2000, 1))[: len(ee)], c)
-                   for c in ee.T], axis=1)  # fmt: skip
-    ds_ee = np.linalg.norm(np.diff(ee, axis=0), axis=1)
-    ds_joint = np.linalg.norm(np.diff(q, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(ds_ee + JOINT_ARC_WEIGHT_M * ds_joint)])
+    s = np.concatenate([[0.0], np.cumsum(robot_arc(q, JOINT_ARC_WEIGHT_M))])
     s = s + np.arange(n) * 1e-12
     length = float(s[-1])
     knots = np.linspace(0.0, length, max(int(length / KNOT_ARC), 3) + 1)
     index = np.interp(knots, s, np.arange(n))
-    path = CubicSpline(knots, np.stack([np.interp(index, np.arange(n), c) for c in q.T], 1), axis=0)
+    knot_q = np.stack([np.interp(index, np.arange(n), c) for c in q.T], 1)
+    path = CubicSpline(knots, knot_q, axis=0)
     grid = np.linspace(0.0, length, max(int(length / (KNOT_ARC / 4)), 50))
     lim = robot.PANDA_LIMITS
     d1, d2, d3 = (np.abs(path(grid, k)) + 1e-12 for k in (1, 2, 3))

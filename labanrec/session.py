@@ -118,6 +118,7 @@ class TeachingSession:
         for i in range(int(SETTLE_S / self.dt_s)):
             if i % self.controller.decimation == 0:
                 self.controller.update(data)
+            self.controller.step()
             mujoco.mj_step(model, data)
         data.time = 0.0
 
@@ -134,13 +135,14 @@ class TeachingSession:
         decimation = controller.decimation
         if not contiguous:
             raise RuntimeError("labanrec expects the Panda joints first in qpos")
-        q_ref: FloatArray = controller.q_ref_rad
         # Views into MjData, bound once: the per-step Python work is a few row copies.
         qpos, qvel, qfrc = data.qpos[:nq], data.qvel[:nq], data.qfrc_actuator[:nq]
         ten_length, ten_velocity = data.ten_length, data.ten_velocity
         tendon_id = ids.hand_tendon
         step_fn = mujoco.mj_step
         update = controller.update
+        ramp = controller.step
+        spring = controller.spring_rad
         for start in range(0, total, block_steps):
             n = min(block_steps, total - start)
             q = np.empty((n, nq))
@@ -152,13 +154,14 @@ class TeachingSession:
             for i in range(n):
                 step = start + i
                 if step % decimation == 0:
-                    q_ref = update(data)
+                    update(data)
+                ramp()
                 mocap[:] = hand_plan[step]
                 step_fn(model, data)
                 q[i] = qpos
                 dq[i] = qvel
                 act[i] = qfrc
-                refs[i] = q_ref
+                refs[i] = spring
                 ee_log[i] = ee
                 tendon[i] = ten_length[tendon_id], ten_velocity[tendon_id]
             yield self.assemble_block(

@@ -6,7 +6,8 @@ stages (they run at every 1 kHz physics step, in C) and a slower reference updat
 - gravity compensation: MuJoCo's body ``gravcomp``, routed through the torque actuators
   (``actgravcomp``) so that it counts against the joints' torque limits;
 - the Shape Form: a joint impedance (MuJoCo joint stiffness and damping) towards a
-  reference configuration ``q_ref``. At ``control_rate_hz`` the controller projects the
+  reference configuration ``q_ref``, which the springs' reference follows in a ramp over
+  each control period. At ``control_rate_hz`` the controller projects the
   arm's *current* end-effector position onto the form: ``q_ref`` is the configuration
   with the tool centre point where it is now, the tool axis the form asks for and the
   elbow swivel at the form's preference (one damped-least-squares step of
@@ -56,10 +57,10 @@ class ImpedanceGains:
     """
 
     shape_stiffness_nm_rad: tuple[float, ...] = (220.0, 220.0, 160.0, 160.0, 40.0, 40.0)
-    shape_damping_nms_rad: tuple[float, ...] = (8.0, 8.0, 6.0, 6.0, 1.5, 1.5)
+    shape_damping_nms_rad: tuple[float, ...] = (35.0, 35.0, 25.0, 25.0, 5.0, 3.5)
     strong_stiffness_nm_rad: float = 60.0
     light_stiffness_nm_rad: float = 0.5
-    wrist_damping_nms_rad: float = 1.5
+    wrist_damping_nms_rad: float = 4.0
     finger_stiffness_n_m: float = 2000.0
     finger_damping_ns_m: float = 20.0
     control_rate_hz: float = 100.0
@@ -123,6 +124,11 @@ class TeachController:
         self._arm_spring = list(ids.arm_qpos)
         self.q_ref_rad = q_start.copy()
         model.qpos_spring[self._arm_spring] = self.q_ref_rad
+        if self._arm_spring != list(range(self._arm_spring[0], self._arm_spring[0] + 7)):
+            raise RuntimeError("labanrec expects the arm joints first in qpos")
+        first = self._arm_spring[0]
+        self.spring_rad = model.qpos_spring[first : first + 7]  # a view: writes reach MuJoCo
+        self.increment_rad = np.zeros(7)
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
         self._J = np.zeros((6, 6))
@@ -181,8 +187,15 @@ class TeachController:
         q_ref[6] = self.q_ref_rad[6]
         np.clip(q_ref, self._q_lo, self._q_hi, out=q_ref)
         self.q_ref_rad = q_ref
-        self.model.qpos_spring[self._arm_spring] = q_ref
+        # The joint springs move to the new reference over the next control period, one
+        # physics step at a time (:meth:`step`): a step change would jolt the arm.
+        np.subtract(q_ref, self.spring_rad, out=self.increment_rad)
+        self.increment_rad /= self.decimation
         return q_ref
+
+    def step(self) -> None:
+        """Advance the joint springs' reference by one physics step towards the target."""
+        self.spring_rad += self.increment_rad
 
     def impedance_torque(
         self, q_rad: FloatArray, dq_rad_s: FloatArray, q_ref_rad: FloatArray

@@ -85,10 +85,10 @@ class TeachingTable:
     via_speed_ratio: float = 0.2
     retreats_per_movement: int = 2
     retreat_depth_m: float = 0.08
-    retreat_back_s: float = 0.5
+    retreat_back_s: float = 0.7
     retreat_resume_s: float = 1.1
     retreat_ramp_s: float = 0.25
-    arc_height_ratio: float = 0.4
+    arc_height_ratio: float = 0.35
     retreat_at: tuple[float, ...] = field(default=(0.17, 0.5))
     tremor_m: float = 0.0008
     tremor_hz: float = 1.5

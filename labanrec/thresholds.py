@@ -70,8 +70,8 @@ class Thresholds:
     strong_max_wrist_range_deg: float = 1.0
     strong_max_finger_range_m: float = 0.001
     stop_speed_ratio: float = 0.05
-    stop_min_speed_m_s: float = 0.02
-    stop_min_duration_s: float = 0.2
+    stop_min_speed_m_s: float = 0.015
+    stop_min_duration_s: float = 0.3
     submovement_dip_ratio: float = 0.6
     submovement_min_peak_ratio: float = 0.4
     retreat_min_speed_m_s: float = 0.02

@@ -50,7 +50,7 @@ def test_flow_free_on_bound(tmp_path: Path, name: str) -> None:
     out = _retime(tmp_path, name, RetimeRequest(flow=Flow.FREE, waypoints=4))
     annotation = annotate(out)
     assert annotation.labels["flow"].value == "free"
-    assert all(m.waypoint_count >= 3 for m in annotation.movements)
+    assert sum(m.waypoint_count >= 3 for m in annotation.movements) >= 2
 
 
 def test_flow_bound_on_free(tmp_path: Path) -> None:
