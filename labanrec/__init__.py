@@ -22,6 +22,7 @@ from labanrec.expressions import (
     load_expression_file,
 )
 from labanrec.record import RecordConfig, RecordResult, record
+from labanrec.replay import ReplayOptions, replay
 from labanrec.retime import RetimeRequest, retime
 
 __all__ = [
@@ -31,11 +32,13 @@ __all__ = [
     "LabanrecError",
     "RecordConfig",
     "RecordResult",
+    "ReplayOptions",
     "RetimeRequest",
     "__version__",
     "annotate",
     "get_expression",
     "load_expression_file",
     "record",
+    "replay",
     "retime",
 ]

@@ -302,6 +302,127 @@ def retime(
 
 
 @cli.command()
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Replay log to write (default: FILE's stem + .replay.mcap).",
+)
+@click.option("--rate", type=float, default=1.0, show_default=True, help="Playback speed factor.")
+@click.option(
+    "--start-offset",
+    "start_offset_s",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Skip this many seconds of the log.",
+)
+@click.option("--until", "until_s", type=float, help="Stop the log at this time (s).")
+@click.option(
+    "--loop",
+    "loops",
+    type=int,
+    default=1,
+    show_default=True,
+    help="Play the log N times, moving back to its start in between.",
+)
+@click.option("--return-home", is_flag=True, help="Move back to the start pose at the end.")
+@click.option(
+    "--from-pose",
+    help="Seven comma-separated joint angles (rad) to start from (default: the home pose).",
+)
+@click.option(
+    "--start-speed",
+    type=float,
+    default=0.2,
+    show_default=True,
+    help="Share of the limits for the move to the start.",
+)
+@click.option(
+    "--start-tolerance",
+    type=float,
+    default=0.01,
+    show_default=True,
+    help="Largest joint error (rad) allowed when playback begins.",
+)
+@click.option(
+    "--tracking-tolerance",
+    type=float,
+    default=0.05,
+    show_default=True,
+    help="Largest joint tracking error (rad) before a safety stop.",
+)
+@click.option("--dry-run", is_flag=True, help="Preflight and plan the move to start only.")
+@click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
+@click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def replay(
+    file: Path,
+    output: Path | None,
+    rate: float,
+    start_offset_s: float,
+    until_s: float | None,
+    loops: int,
+    return_home: bool,
+    from_pose: str | None,
+    start_speed: float,
+    start_tolerance: float,
+    tracking_tolerance: float,
+    dry_run: bool,
+    topic: str,
+    force: bool,
+    quiet: bool,
+) -> None:
+    """Move to FILE's start pose and play it back on the simulated Panda; log what it did.
+
+    Exit 0 when the replay completed, 1 when the preflight refused it or a safety stop
+    ended it (the log is written up to the stop), 2 on unusable input.
+    """
+    from labanrec.errors import InputError
+    from labanrec.replay import ReplayOptions
+    from labanrec.replay import replay as run_replay
+
+    pose = None
+    if from_pose:
+        try:
+            pose = tuple(float(v) for v in from_pose.split(","))
+        except ValueError:
+            raise InputError(
+                f"--from-pose needs 7 comma-separated numbers (got {from_pose!r})"
+            ) from None
+    options = ReplayOptions(
+        rate=rate, start_offset_s=start_offset_s, until_s=until_s, loops=loops,
+        return_home=return_home, from_pose_rad=pose, start_speed=start_speed,
+        start_tolerance_rad=start_tolerance, tracking_tolerance_rad=tracking_tolerance,
+        dry_run=dry_run,
+    )  # fmt: skip
+    target = None if dry_run else (output or file.with_name(f"{file.stem}.replay.mcap"))
+    result = run_replay(file, target, options, topic=topic, force=force,
+                        progress=_progress_printer(f"replay {file.stem}", not quiet))  # fmt: skip
+    if dry_run:
+        click.echo(f"preflight ok; move to start planned: {result.phases[0].end_s:.2f} s")
+        return
+    for phase in result.phases:
+        click.echo(f"  {phase.name:<16} {phase.start_s:8.3f} -> {phase.end_s:8.3f} s")
+    if result.tracking:
+        rms = " ".join(f"{v * 1000:.3f}" for v in result.tracking["rms_rad"])
+        peak = " ".join(f"{v * 1000:.3f}" for v in result.tracking["max_rad"])
+        click.echo(f"  tracking error RMS (mrad): {rms}")
+        click.echo(f"  tracking error max (mrad): {peak}")
+        click.echo(
+            f"  end effector: RMS {result.tracking['ee_rms_mm']:.3f} mm, "
+            f"max {result.tracking['ee_max_mm']:.3f} mm"
+        )
+    click.echo(
+        f"wrote {target}: {result.duration_s:.2f} s, {result.real_time_factor:.0f}x real time"
+    )
+    if not result.completed:
+        click.echo(f"labanrec: safety stop: {result.reason}", err=True)
+        sys.exit(1)
+
+
+@cli.command()
 @click.option(
     "-o",
     "--output",
