@@ -179,7 +179,7 @@ def command_from(trajectory: JointTrajectory, options: ReplayOptions) -> Command
             f"--start-offset {options.start_offset_s} s is past the log's end ({t[-1]:.3f} s)",
             path=trajectory.source,
         )
-    spline = CubicSpline(t, trajectory.q_rad, axis=0)
+    spline = CubicSpline(t, trajectory.q_rad, axis=0, bc_type="natural")
     duration = (end - options.start_offset_s) / options.rate
     n = int(math.floor(duration * CONTROL_RATE_HZ)) + 1
     time_s = np.arange(n) * DT_S
@@ -235,18 +235,25 @@ def _ruckig_move(
     q0: FloatArray, q1: FloatArray, v1: FloatArray, a1: FloatArray, share: float
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """A 7-joint, jerk-limited Ruckig move from rest at q0 to (q1, v1, a1)."""
-    from ruckig import InputParameter, Result, Ruckig, Trajectory
+    from ruckig import DurationDiscretization, InputParameter, Result, Ruckig, Trajectory
 
     lim = robot.PANDA_LIMITS
     otg = Ruckig(7, DT_S)
     inp = InputParameter(7)
+    inp.duration_discretization = DurationDiscretization.Discrete  # ends on a control period
     inp.current_position = list(map(float, q0))
     inp.current_velocity = inp.current_acceleration = [0.0] * 7
     inp.target_position = list(map(float, q1))
     inp.target_velocity = list(map(float, v1))
+    # The move ends in the log's first state exactly (position, velocity, acceleration),
+    # so nothing jumps where playback begins; its acceleration limit is raised to the
+    # log's first acceleration where that is higher (the preflight kept it in the limits).
     inp.target_acceleration = list(map(float, a1))
+    accel = np.minimum(
+        np.maximum(share * lim.ddq_max_rad_s2, 1.05 * np.abs(a1)), lim.ddq_max_rad_s2
+    )
     inp.max_velocity = (share * lim.dq_max_rad_s).tolist()
-    inp.max_acceleration = (share * lim.ddq_max_rad_s2).tolist()
+    inp.max_acceleration = accel.tolist()
     inp.max_jerk = (share * lim.dddq_max_rad_s3).tolist()
     trajectory = Trajectory(7)
     result = otg.calculate(inp, trajectory)
@@ -255,7 +262,7 @@ def _ruckig_move(
             "the move to the start cannot be planned within the limits at this --start-speed "
             f"({result}); the log starts too fast: retime it or raise --start-speed"
         )
-    n = max(int(math.ceil(trajectory.duration * CONTROL_RATE_HZ)), 1)
+    n = max(int(round(trajectory.duration * CONTROL_RATE_HZ)), 1)
     q, dq, ddq = np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 7))
     for k in range(n):
         p, v, a = trajectory.at_time(min((k + 1) * DT_S, trajectory.duration))
@@ -425,6 +432,7 @@ class _Sim:
         ff: FloatArray,
         tolerance: float | None,
         progress: Callable[[int], None] | None = None,
+        monitor: bool = True,
     ) -> str:
         """Track a command; returns "" or the reason for a safety stop."""
         model, data = self.model, self.data
@@ -448,13 +456,13 @@ class _Sim:
             q[i] = qpos
             dq[i] = qvel
             act[i] = qfrc
-            if data.ncon:
+            if monitor and data.ncon:
                 hit = _colliding(model, data, self.ids)
                 if hit:
                     reason = f"collision at t = {(self.steps + i + 1) * DT_S:.3f} s: {hit}"
                     done = i + 1
                     break
-            if tolerance is not None and i % STOP_CHECK_STEPS == 0:
+            if monitor and tolerance is not None and i % STOP_CHECK_STEPS == 0:
                 error = float(np.max(np.abs(qpos[:7] - q_cmd[i])))
                 if error > tolerance:
                     reason = (
@@ -502,13 +510,20 @@ class _Sim:
 
     def stop(self) -> None:
         """Bring the arm to rest smoothly from its current state (Ruckig, full limits)."""
-        from ruckig import ControlInterface, InputParameter, Ruckig, Trajectory
+        from ruckig import (
+            ControlInterface,
+            DurationDiscretization,
+            InputParameter,
+            Ruckig,
+            Trajectory,
+        )
 
         lim = robot.PANDA_LIMITS
         q, v = self.state()
         otg = Ruckig(7, DT_S)
         inp = InputParameter(7)
         inp.control_interface = ControlInterface.Velocity
+        inp.duration_discretization = DurationDiscretization.Discrete
         inp.current_position = q.tolist()
         inp.current_velocity = v.tolist()
         inp.current_acceleration = [0.0] * 7
@@ -518,12 +533,12 @@ class _Sim:
         inp.max_jerk = (0.9 * lim.dddq_max_rad_s3).tolist()
         trajectory = Trajectory(7)
         otg.calculate(inp, trajectory)
-        n = max(int(math.ceil(trajectory.duration * CONTROL_RATE_HZ)), 1) + 200
+        n = max(int(round(trajectory.duration * CONTROL_RATE_HZ)), 1) + 200
         qs, dqs, ddqs = np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 7))
         for k in range(n):
             p, vel, acc = trajectory.at_time(min((k + 1) * DT_S, trajectory.duration))
             qs[k], dqs[k], ddqs[k] = p, vel, acc
-        self.run(qs, dqs, feed_forward(qs, dqs, ddqs, self.finger_m), None)
+        self.run(qs, dqs, feed_forward(qs, dqs, ddqs, self.finger_m), None, monitor=False)
 
     def arrays(self) -> dict[str, FloatArray]:
         return {

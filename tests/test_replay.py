@@ -1,0 +1,202 @@
+"""`labanrec replay`: preflight, move to start, playback, safety stops, the replay log."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+
+from labanrec import mcapfile, robot
+from labanrec.annotate import annotate
+from labanrec.errors import CheckFailed
+from labanrec.mcapfile import RecordingWriter
+from labanrec.replay import DT_S, PreflightFailed, ReplayOptions, replay
+
+from .conftest import RECORDINGS, SCHEMAS
+
+
+def _fd(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    v = np.diff(q, axis=0) / DT_S
+    a = np.diff(v, axis=0) / DT_S
+    return v, a, np.diff(a, axis=0) / DT_S
+
+
+def test_shipped_recording_replays_from_home(shipped_recording: Path, tmp_path: Path) -> None:
+    """Exit 0; the move keeps the limits, ends in tolerance; velocity continuous at the start."""
+    out = tmp_path / "replay.mcap"
+    result = replay(shipped_recording, out)
+    assert result.completed, result.reason
+    move, play = result.phases[0], result.phases[1]
+    assert move.name == "move_to_start" and play.name == "playback"
+    n_move = int(round(move.end_s / DT_S))
+    lim = robot.PANDA_LIMITS
+    v, a, _j = _fd(np.vstack([robot.HOME_Q_RAD, result.q_cmd_rad[:n_move]]))
+    assert np.all(np.abs(v) <= 0.2 * lim.dq_max_rad_s + 1e-9)
+    assert np.all(np.abs(a) <= 0.2 * lim.ddq_max_rad_s2 + 1e-6)
+    assert np.all(np.abs(result.q_rad[n_move - 1, :7] - result.q_cmd_rad[n_move]) < 0.01)
+    # Commanded velocity is continuous across the join of the two phases.
+    dq = result.dq_cmd_rad_s
+    assert np.max(np.abs(dq[n_move] - dq[n_move - 1])) < 0.01
+    # Tracking (the issue's targets: RMS under 0.5 mrad, maximum under 2 mrad).
+    assert max(result.tracking["rms_rad"]) < 0.5e-3
+    assert max(result.tracking["max_rad"]) < 2e-3
+    # Annotating the playback phase gives the source's labels.
+    lo, hi = n_move, int(round(play.end_s / DT_S))
+    labels = annotate((result.time_s[lo:hi], result.q_rad[lo:hi, :7])).label_values()
+    assert labels == annotate(shipped_recording).label_values()
+
+
+def test_replay_log_layout(tmp_path: Path) -> None:
+    """The replay log has measured and commanded joints, phases and valid metadata."""
+    out = tmp_path / "shy.replay.mcap"
+    replay(RECORDINGS / "shy.mcap", out, ReplayOptions(return_home=True))
+    found = mcapfile.summary(out)
+    topics = {c.topic for c in found.channels.values()}
+    assert {"/joint_states", "/joint_command", "/tf", "/tf_static", "/robot_description",
+            "/labanrec/phases"} <= topics  # fmt: skip
+    meta = mcapfile.read_metadata(out)
+    schema = json.loads((SCHEMAS / "json" / "labanrec.replay.schema.json").read_text())
+    jsonschema.validate(meta["labanrec.replay"], schema)
+    phase_schema = json.loads((SCHEMAS / "json" / "labanrec.phase.schema.json").read_text())
+    from mcap.reader import make_reader
+
+    with open(out, "rb") as stream:
+        phases = [json.loads(m.data) for _s, _c, m in
+                  make_reader(stream).iter_messages(topics=["/labanrec/phases"])]  # fmt: skip
+    for phase in phases:
+        jsonschema.validate(phase, phase_schema)
+    assert meta["labanrec.replay"]["result"] == "completed"
+    names = [p["name"] for p in meta["labanrec.replay"]["phases"]]
+    assert names == ["move_to_start", "playback", "return_home"]
+    _times, command = mcapfile.read_joint_states(out, "/joint_command")
+    assert command.names == robot.ARM_JOINT_NAMES and len(command) > 1000
+
+
+def test_far_start_is_reached_without_a_jump(tmp_path: Path) -> None:
+    """From a pose far from the log's start, the move is smooth and inside the limits."""
+    far = (-2.2, 0.5, 1.0, -1.2, -1.0, 2.5, 0.0)
+    result = replay(
+        RECORDINGS / "sad.mcap", tmp_path / "far.mcap", ReplayOptions(from_pose_rad=far)
+    )
+    assert result.completed
+    n = int(round(result.phases[0].end_s / DT_S))
+    v, a, _ = _fd(np.vstack([far, result.q_rad[:n, :7]]))
+    assert np.all(np.abs(v) < 0.3 * robot.PANDA_LIMITS.dq_max_rad_s)
+    assert np.all(np.abs(a) < robot.PANDA_LIMITS.ddq_max_rad_s2)
+
+
+def _write(path: Path, q: np.ndarray, stamps_ns: np.ndarray) -> Path:
+    with RecordingWriter(path) as writer:
+        writer.write_joint_states("/joint_states", stamps_ns, robot.JOINT_NAMES, q)
+    return path
+
+
+def _source() -> tuple[np.ndarray, np.ndarray]:
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "sad.mcap")
+    return batch.position.copy(), batch.stamps_ns.copy()
+
+
+@pytest.mark.parametrize("quantity", ["position", "velocity", "jerk"])
+def test_violations_are_refused_with_a_report(tmp_path: Path, quantity: str) -> None:
+    """Position, velocity and jerk violations refuse the replay, naming retime."""
+    q, stamps = _source()
+    if quantity == "position":
+        r = np.clip((stamps - stamps[0]) / 1e9 / 8.0, 0, 1)
+        q[:, 0] += 3.5 * (3 * r**2 - 2 * r**3)  # smoothly past joint 1's limit
+    elif quantity == "velocity":
+        stamps = stamps // 8
+    else:
+        t = stamps / 1e9
+        q[:, 0] += 2e-4 * np.sin(2 * np.pi * 90 * t) * ((t > 5) & (t < 6))
+    path = _write(tmp_path / f"{quantity}.mcap", q, stamps)
+    with pytest.raises(PreflightFailed) as info:
+        replay(path, tmp_path / "out.mcap")
+    assert quantity in {v.quantity for v in info.value.violations}
+    assert "labanrec retime" in str(info.value)
+    assert not (tmp_path / "out.mcap").exists()
+
+
+def test_collision_stops_with_the_log_written(tmp_path: Path) -> None:
+    """A log that drives the arm into the floor stops smoothly: exit 1, log up to the stop."""
+    q, stamps = _source()
+    t = (stamps - stamps[0]) / 1e9
+    ramp = np.clip((t - 3.0) / 2.0, 0, 1)
+    q[:, 1] += 0.9 * (3 * ramp**2 - 2 * ramp**3)  # lean forward into the floor, smoothly
+    q[:, 3] += 0.6 * (3 * ramp**2 - 2 * ramp**3)
+    path = _write(tmp_path / "floor.mcap", q, stamps)
+    out = tmp_path / "floor.replay.mcap"
+    proc = subprocess.run(
+        [sys.executable, "-m", "labanrec", "replay", str(path), "-o", str(out), "--quiet"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert "collision" in proc.stderr and "Traceback" not in proc.stderr
+    meta = mcapfile.read_metadata(out)["labanrec.replay"]
+    assert meta["result"] == "stopped" and "collision" in meta["reason"]
+    assert meta["phases"][-1]["name"] == "safety_stop"
+    times, batch = mcapfile.read_joint_states(out)
+    assert (times[-1] - times[0]) / 1e9 < 2.9 + t[-1]  # stopped before the end
+    v = np.abs(batch.velocity[-1, :7])
+    assert np.all(v < 1e-2)  # at rest at the end of the log
+
+
+def test_slow_log_is_interpolated_smoothly(tmp_path: Path) -> None:
+    """A 20 Hz log replays: the 1 kHz command is smooth and tracked."""
+    q, stamps = _source()
+    pick = np.arange(0, len(q), 50)
+    path = _write(tmp_path / "20hz.mcap", q[pick], stamps[pick])
+    result = replay(path, tmp_path / "20hz.replay.mcap")
+    assert result.completed
+    _, _a, j = _fd(result.q_cmd_rad)
+    assert np.all(np.abs(j) < robot.PANDA_LIMITS.dddq_max_rad_s3)
+    assert max(result.tracking["max_rad"]) < 2e-3
+
+
+def test_options(tmp_path: Path) -> None:
+    """--start-offset/--until cut the log, --rate stretches it, --loop repeats it."""
+    full = replay(RECORDINGS / "angry.mcap", None, ReplayOptions())
+    part = replay(RECORDINGS / "angry.mcap", None, ReplayOptions(start_offset_s=1.0, until_s=4.0))
+    slow = replay(RECORDINGS / "angry.mcap", None, ReplayOptions(rate=0.5, until_s=3.0))
+    loops = replay(RECORDINGS / "angry.mcap", None, ReplayOptions(loops=2, until_s=3.0))
+    play = lambda r: next(p for p in r.phases if p.name.startswith("playback"))  # noqa: E731
+    assert abs((play(part).end_s - play(part).start_s) - 3.0) < 0.01
+    assert abs((play(slow).end_s - play(slow).start_s) - 6.0) < 0.01
+    assert [p.name for p in loops.phases] == ["move_to_start", "playback_1", "return_to_start_1",
+                                               "playback_2"]  # fmt: skip
+    assert full.completed and part.completed and slow.completed and loops.completed
+    dry = replay(RECORDINGS / "angry.mcap", tmp_path / "dry.mcap", ReplayOptions(dry_run=True))
+    assert dry.dry_run and not (tmp_path / "dry.mcap").exists()
+
+
+def test_bad_input_and_options(tmp_path: Path) -> None:
+    """Unusable files and options exit 2 with one line and leave nothing behind."""
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("nope")
+    cases = [
+        [str(bad)],
+        [str(RECORDINGS / "shy.mcap"), "--rate", "0"],
+        [str(RECORDINGS / "shy.mcap"), "--from-pose", "1,2,3"],
+        [str(RECORDINGS / "shy.mcap"), "--start-offset", "999"],
+        [str(RECORDINGS / "shy.mcap"), "--loop", "0"],
+    ]
+    for args in cases:
+        out = tmp_path / "out.mcap"
+        proc = subprocess.run(
+            [sys.executable, "-m", "labanrec", "replay", *args, "-o", str(out), "--quiet"],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.mcap"]
+
+
+def test_move_to_start_collision_is_refused(tmp_path: Path) -> None:
+    """A start pose whose move to the log would hit the floor is refused (exit 1)."""
+    low = (0.0, 1.7, 0.0, -1.2, 0.0, 1.0, 0.8)  # the forearm in the floor
+    with pytest.raises(CheckFailed, match="collide"):
+        replay(RECORDINGS / "sad.mcap", tmp_path / "x.mcap", ReplayOptions(from_pose_rad=low))
