@@ -436,15 +436,17 @@ def replay(
 @click.option("--force", is_flag=True, help="Overwrite files already in the folder.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def demo(output_dir: Path, seed: int, force: bool, quiet: bool) -> None:
-    """The main job on the embedded default: record, annotate and retime the expressions."""
-    from labanrec.demo import format_demo, run_demo, run_retimed_variant
+    """The main job on the embedded default: record, annotate, retime and replay."""
+    from labanrec.demo import format_demo, run_demo, run_replays, run_retimed_variant
 
     rows = run_demo(output_dir, seed=seed, force=force, progress=not quiet)
     if not quiet:
         click.echo("retiming shy to sudden ...", err=True)
     retimed = run_retimed_variant(output_dir, force=force)
-    click.echo(format_demo(rows, retimed))
-    if not all(row.ok for row in rows) or not retimed.annotation.passed:
+    replays = run_replays(rows, force=force, progress=not quiet)
+    click.echo(format_demo(rows, retimed, replays))
+    ok = all(row.ok for row in rows) and retimed.annotation.passed
+    if not ok or not all(r.completed for r in replays):
         sys.exit(1)
 
 

@@ -4,13 +4,16 @@ It records the paper's six expressions into a folder, reads each file back and c
 it against the teaching protocol and the limits (:mod:`labanrec.checks`), annotates it
 (:mod:`labanrec.annotate`: the Laban labels, checked against the expression, written to
 ``<name>.annotated.mcap``), makes one retimed variant (Shy made Sudden with
-:mod:`labanrec.retime`, ``shy.sudden.mcap``) and annotates it too, and prints one summary.
+:mod:`labanrec.retime`, ``shy.sudden.mcap``) and annotates it too, replays every
+expression on the simulated Panda (:mod:`labanrec.replay`, ``<name>.replay.mcap``), and
+prints one summary with the tracking errors.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -83,9 +86,9 @@ def run_demo(
     output_dir = Path(output_dir)
     if not force:
         retimed = output_dir / f"{RETIMED_VARIANT[0]}.{RETIMED_VARIANT[1]}.mcap"
-        for target in [default_output(output_dir / f"{n}.mcap") for n in BUILTIN_EXPRESSIONS] + [
-            retimed
-        ]:
+        outputs = [default_output(output_dir / f"{n}.mcap") for n in BUILTIN_EXPRESSIONS]
+        outputs += [output_dir / f"{n}.replay.mcap" for n in BUILTIN_EXPRESSIONS]
+        for target in [*outputs, retimed]:
             if target.exists():
                 raise OutputExistsError(
                     "exists (use --force to overwrite, or -o for another folder)", path=target
@@ -127,7 +130,22 @@ def run_retimed_variant(output_dir: Path, *, force: bool = False) -> RetimedRow:
     return RetimedRow(target, result.duration_s, result.limit_ratios, annotate(target))
 
 
-def format_demo(rows: list[DemoRow], retimed: RetimedRow | None = None) -> str:
+def run_replays(rows: list[DemoRow], *, force: bool = False, progress: bool = True) -> list[Any]:
+    """Replay each recorded expression from the home pose (``<name>.replay.mcap``)."""
+    from labanrec.replay import replay
+
+    out = []
+    for row in rows:
+        if progress:
+            click.echo(f"replaying {row.name} ...", err=True)
+        target = row.result.path.with_name(f"{row.name}.replay.mcap")
+        out.append(replay(row.result.path, target, force=force))
+    return out
+
+
+def format_demo(
+    rows: list[DemoRow], retimed: RetimedRow | None = None, replays: list[Any] | None = None
+) -> str:
     """The demo's summary table: the recording checks, then the Laban labels."""
     header = (
         f"{'expression':<21} {'time s':>6} {'msgs':>6} {'rtf':>5} "
@@ -168,6 +186,22 @@ def format_demo(rows: list[DemoRow], retimed: RetimedRow | None = None) -> str:
             f"    (labanrec retime {RETIMED_VARIANT[0]}.mcap --time {RETIMED_VARIANT[1]}: "
             f"{retimed.duration_s:.2f} s, peak share of the limits: {peaks})"
         )
+    if replays:
+        header = (
+            f"{'expression':<21} {'result':<9} {'rtf':>5} {'RMS mrad (worst joint)':>23} "
+            f"{'max mrad':>9} {'EE RMS mm':>10} {'EE max mm':>10}"
+        )
+        lines += ["", "Replays (labanrec replay, from the home pose)", header, "-" * len(header)]
+        for row, rep in zip(rows, replays, strict=True):
+            tracking = rep.tracking
+            lines.append(
+                f"{row.name:<21} {'ok' if rep.completed else 'STOPPED':<9} "
+                f"{rep.real_time_factor:5.0f} {max(tracking['rms_rad']) * 1000:23.3f} "
+                f"{max(tracking['max_rad']) * 1000:9.3f} {tracking['ee_rms_mm']:10.3f} "
+                f"{tracking['ee_max_mm']:10.3f}"
+            )
+            if not rep.completed:
+                lines.append(f"    ! {rep.reason}")
     if rows:
         folder = rows[0].result.path.parent
         lines.append("")
