@@ -20,8 +20,7 @@ from typing import Any
 
 from labanrec import __version__
 from labanrec.annotate import FEATURES, Annotation
-from labanrec.errors import InputError
-from labanrec.mcapfile import RecordingWriter, copy_records
+from labanrec.mcapfile import RecordingWriter, check_derived_output, copy_records
 
 ANNOTATION_TOPIC = "/laban/annotation"
 ANNOTATION_METADATA = "labanrec.annotation"
@@ -149,9 +148,8 @@ def write_annotated(
         InputError: output is the input, exists without ``force``, or is not writable.
         RecordingFormatError: the source cannot be read back.
     """
-    source, output = Path(source), Path(output)
-    if output.resolve() == source.resolve():
-        raise InputError("the output would overwrite the input; choose another -o", path=output)
+    source = Path(source)
+    output = check_derived_output(source, output, force=force)
     with RecordingWriter(output, force=force) as writer:
         copy_records(
             source, writer, skip_metadata=(ANNOTATION_METADATA,), skip_topics=(ANNOTATION_TOPIC,)

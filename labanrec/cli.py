@@ -198,16 +198,16 @@ def annotate(
     from labanrec.annotate import annotate as run_annotate
     from labanrec.annotate import format_annotation
     from labanrec.annotation_file import default_output, write_annotated
-    from labanrec.errors import InputError
     from labanrec.expressions import get_expression
+    from labanrec.mcapfile import check_derived_output
     from labanrec.thresholds import DEFAULT_THRESHOLDS, load_thresholds
 
     table = load_thresholds(thresholds_file) if thresholds_file else DEFAULT_THRESHOLDS
     expected = get_expression(expect) if expect else None
     names = [n.strip() for n in joints.split(",")] if joints else None
     target = output or default_output(file)
-    if not no_write and target.exists() and not force:
-        raise InputError("exists (use --force to overwrite, or -o)", path=target)
+    if not no_write:
+        check_derived_output(file, target, force=force)
     result = run_annotate(file, thresholds=table, topic=topic, joints=names, expect=expected)
     if not no_write:
         write_annotated(file, result, target, force=force)

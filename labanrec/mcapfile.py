@@ -1456,3 +1456,20 @@ def copy_records(
         return count
 
     return _with_reader(path, copy)
+
+
+def check_derived_output(source: Path | str, output: Path | str, *, force: bool) -> Path:
+    """Refuse an output that exists (without ``force``) or that is the input itself.
+
+    Called before any work by the commands that turn one recording into another
+    (annotate, retime, replay), so a refusal costs nothing and leaves nothing behind.
+
+    Raises:
+        InputError: naming the output.
+    """
+    output = Path(output)
+    if output.exists() and not force:
+        raise OutputExistsError("exists (use --force to overwrite, or -o)", path=output)
+    if output.resolve() == Path(source).resolve():
+        raise InputError("the output would overwrite the input; choose another -o", path=output)
+    return output

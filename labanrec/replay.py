@@ -686,16 +686,14 @@ def replay(
     Raises:
         PreflightFailed, CheckFailed: refused (exit 1); InputError: unusable input (exit 2).
     """
+    from labanrec.mcapfile import check_derived_output
     from labanrec.replay_file import write_replay_log
     from labanrec.retime_file import read_waypoints
 
     source = Path(source)
     target = None if output is None else Path(output)
     if target is not None and not options.dry_run:
-        if target.exists() and not force:
-            raise InputError("exists (use --force to overwrite)", path=target)
-        if target.resolve() == source.resolve():
-            raise InputError("the output would overwrite the input; choose another -o", path=target)
+        check_derived_output(source, target, force=force)
     trajectory = load_trajectory(source, topic=topic)
     waypoints, _ = read_waypoints(source)
     result = replay_trajectory(trajectory, options, waypoints_m=waypoints, progress=progress)

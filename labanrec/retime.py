@@ -933,13 +933,11 @@ def retime(
     Raises:
         InfeasibleRequest, InputError, RecordingFormatError.
     """
+    from labanrec.mcapfile import check_derived_output
     from labanrec.retime_file import read_waypoints, write_retimed
 
-    source, output = Path(source), Path(output)
-    if output.exists() and not force:
-        raise InputError("exists (use --force to overwrite)", path=output)
-    if output.resolve() == source.resolve():
-        raise InputError("the output would overwrite the input; choose another -o", path=output)
+    source = Path(source)
+    output = check_derived_output(source, output, force=force)
     trajectory = load_trajectory(source, topic=topic)
     waypoints, names = read_waypoints(source)
     result = retime_trajectory(trajectory, request, waypoints_m=waypoints, waypoint_names=names)
