@@ -126,10 +126,8 @@ def record(
                 err=True,
             )
             sys.exit(EXIT_INTERRUPTED)
-    click.echo(
-        f"wrote {result.path}: {result.duration_s:.2f} s, {result.messages} messages, "
-        f"{result.real_time_factor:.0f}x real time"
-    )
+    pace = "" if interactive else f", {result.real_time_factor:.0f}x real time"
+    click.echo(f"wrote {result.path}: {result.duration_s:.2f} s, {result.messages} messages{pace}")
 
 
 def _record_all(folder: Path, seed: int, rate_hz: int, force: bool, quiet: bool) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -73,6 +74,15 @@ class _Take:
             self.discard = True
 
 
+def _close(viewer: Any) -> None:
+    """Close the viewer and let its thread finish (exiting with it open crashes GLFW)."""
+    viewer.close()
+    deadline = time.monotonic() + 2.0
+    while viewer.is_running() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.3)
+
+
 def record_interactive(config: RecordConfig, *, max_duration_s: float = 600.0) -> RecordResult:
     """Run an interactive teaching take and write it to ``config.output``.
 
@@ -104,54 +114,55 @@ def record_interactive(config: RecordConfig, *, max_duration_s: float = 600.0) -
     t_take0 = 0.0
     wall0 = time.perf_counter()
     try:
-        with viewer:
-            while viewer.is_running() and not take.finished:
-                if take.discard:
-                    take.discard = False
-                    rows = {k: [] for k in rows}
-                with viewer.lock():
-                    if step % session.controller.decimation == 0:
-                        session.controller.update(data)
-                    session.controller.step()
-                    # The mouse's force: MuJoCo's perturbation of the selected link.
-                    data.xfrc_applied[:] = 0.0
-                    mujoco.mjv_applyPerturbForce(model, data, viewer.perturb)
-                    selected = int(viewer.perturb.select)
-                    dragging = bool(viewer.perturb.active) and selected > 0
-                    force = data.xfrc_applied[selected, :3].copy() if dragging else np.zeros(3)
-                    hand = (
-                        np.array(viewer.perturb.refpos, dtype=np.float64)
-                        if dragging
-                        else data.site_xpos[ids.ee_site].copy()
-                    )
-                    mujoco.mj_step(model, data)
-                    if take.recording:
-                        if not rows["q"]:
-                            t_take0 = data.time
-                        rows["q"].append(data.qpos[:nq].copy())
-                        rows["dq"].append(data.qvel[:nq].copy())
-                        rows["act"].append(data.qfrc_actuator[:nq].copy())
-                        rows["ref"].append(session.controller.spring_rad.copy())
-                        rows["ee"].append(data.site_xpos[ids.ee_site].copy())
-                        rows["hand"].append(hand)
-                        rows["f"].append(force)
-                step += 1
-                if step % 16 == 0:
-                    if step == 16:  # after the first frame: look at the end effector
-                        with viewer.lock():
-                            viewer.cam.lookat[:] = data.site_xpos[ids.ee_site]
-                            viewer.cam.distance = 1.4
-                            viewer.cam.azimuth = 200.0
-                            viewer.cam.elevation = -20.0
-                    viewer.sync()
-                    lag = data.time - (time.perf_counter() - wall0)
-                    if lag > 0:
-                        time.sleep(lag)
-                if rows["q"] and len(rows["q"]) * session.dt_s > max_duration_s:
-                    take.finished = True
+        while viewer.is_running() and not take.finished:
+            if take.discard:
+                take.discard = False
+                rows = {k: [] for k in rows}
+            with viewer.lock():
+                if step % session.controller.decimation == 0:
+                    session.controller.update(data)
+                session.controller.step()
+                # The mouse's force: MuJoCo's perturbation of the selected link.
+                data.xfrc_applied[:] = 0.0
+                mujoco.mjv_applyPerturbForce(model, data, viewer.perturb)
+                selected = int(viewer.perturb.select)
+                dragging = bool(viewer.perturb.active) and selected > 0
+                force = data.xfrc_applied[selected, :3].copy() if dragging else np.zeros(3)
+                hand = (
+                    np.array(viewer.perturb.refpos, dtype=np.float64)
+                    if dragging
+                    else data.site_xpos[ids.ee_site].copy()
+                )
+                mujoco.mj_step(model, data)
+                if take.recording:
+                    if not rows["q"]:
+                        t_take0 = data.time
+                    rows["q"].append(data.qpos[:nq].copy())
+                    rows["dq"].append(data.qvel[:nq].copy())
+                    rows["act"].append(data.qfrc_actuator[:nq].copy())
+                    rows["ref"].append(session.controller.spring_rad.copy())
+                    rows["ee"].append(data.site_xpos[ids.ee_site].copy())
+                    rows["hand"].append(hand)
+                    rows["f"].append(force)
+            step += 1
+            if step % 16 == 0:
+                if step == 16:  # after the first frame: look at the end effector
+                    with viewer.lock():
+                        viewer.cam.lookat[:] = data.site_xpos[ids.ee_site]
+                        viewer.cam.distance = 1.4
+                        viewer.cam.azimuth = 200.0
+                        viewer.cam.elevation = -20.0
+                viewer.sync()
+                lag = data.time - (time.perf_counter() - wall0)
+                if lag > 0:
+                    time.sleep(lag)
+            if rows["q"] and len(rows["q"]) * session.dt_s > max_duration_s:
+                take.finished = True
     except BaseException:
         writer.abort()
         raise
+    finally:
+        _close(viewer)
     if not rows["q"]:
         writer.abort()
         raise DisplayError("no take was recorded (press Space to start and stop a take)")
