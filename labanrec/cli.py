@@ -421,6 +421,58 @@ def replay(
 
 
 @cli.command()
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Recovered MCAP to write (default: FILE's stem + .recovered.mcap).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+def recover(file: Path, output: Path | None, as_json: bool, force: bool) -> None:
+    """Salvage every complete message of a damaged or unfinished MCAP into a valid file.
+
+    Exit 0 when everything was saved, 1 when something was lost (the report says what).
+    """
+    import json
+
+    from labanrec.recover import format_report
+    from labanrec.recover import recover as run_recover
+
+    name = file.name.removeprefix(".").removesuffix(".tmp").removesuffix(".mcap")
+    target = output or file.with_name(name.split(".")[0] + ".recovered.mcap")
+    report = run_recover(file, target, force=force)
+    if as_json:
+        click.echo(json.dumps(report.as_dict(), indent=2))
+    else:
+        click.echo(format_report(report))
+    if not report.complete:
+        sys.exit(1)
+
+
+@cli.command()
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+def doctor(file: Path, as_json: bool) -> None:
+    """Check a file's structure and content; exit 0 when clean, 1 when problems were found."""
+    import json
+
+    from labanrec.doctor import doctor as run_doctor
+    from labanrec.doctor import format_report
+
+    report = run_doctor(file)
+    if as_json:
+        out = {"file": str(file), "clean": report.clean, "problems": report.problems,
+               "checked": report.notes}  # fmt: skip
+        click.echo(json.dumps(out, indent=2))
+    else:
+        click.echo(format_report(report))
+    if not report.clean:
+        sys.exit(1)
+
+
+@cli.command()
 @click.option(
     "-o",
     "--output",
@@ -448,10 +500,25 @@ def demo(output_dir: Path, seed: int, force: bool, quiet: bool) -> None:
         sys.exit(1)
 
 
+def _terminate_like_interrupt() -> None:
+    """SIGTERM finishes the output file cleanly, as Ctrl-C (SIGINT) does."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (callable from tests)."""
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
+    _terminate_like_interrupt()
     try:
         cli.main(args=args, prog_name="labanrec", standalone_mode=False)
     except click.exceptions.Abort:

@@ -828,6 +828,18 @@ class RecordingWriter:
             media_type=media_type, data=data,
         )  # fmt: skip
 
+    def flush(self, *, sync: bool = False) -> None:
+        """Close the open chunk and push everything written so far to the temporary file.
+
+        What was flushed survives the process being killed (``labanrec recover`` salvages
+        it from the temporary file); with ``sync`` it is also on the disk (fsync).
+        """
+        self._check_open()
+        self._writer.flush()
+        self._file.flush()
+        if sync:
+            os.fsync(self._file.fileno())
+
     def write_json_schemaless(self, topic: str, obj: object, log_time_ns: int) -> None:
         """Write one JSON message on a schemaless JSON channel (registered once).
 

@@ -50,6 +50,8 @@ HAND_RATE_HZ = 100
 BASE_FRAME = robot.BASE_FRAME
 SESSION_METADATA = "labanrec.session"
 SESSION_SCHEMA_VERSION = 1
+SYNC_EVERY_S = 2.0
+"""A recording's temporary file is synced to the disk this often (wall-clock seconds)."""
 
 
 @dataclass(frozen=True)
@@ -477,9 +479,16 @@ def record(
             blocks.static(q0)
             blocks.waypoints(np.asarray(session.plan.waypoints_m))
             step0 = 0
+            synced = time.perf_counter()
             for block in session.run():
                 blocks.block(block, step0)
                 step0 += len(block)
+                # Each block reaches the file at once, and the disk every second: a
+                # killed take is recoverable up to its last block (labanrec recover).
+                now = time.perf_counter()
+                writer.flush(sync=now - synced > SYNC_EVERY_S)
+                if now - synced > SYNC_EVERY_S:
+                    synced = now
                 if progress is not None:
                     progress(blocks.recorded_s, session.duration_s)
             completed = True

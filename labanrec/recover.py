@@ -1,0 +1,234 @@
+"""``labanrec recover``: salvage every complete message of a damaged or unfinished MCAP.
+
+A recording killed mid-take (SIGKILL, a power loss) leaves its temporary file
+(``.<name>.<random>.tmp``) with every chunk flushed so far but no summary; a damaged
+file may be truncated or hold a corrupt chunk. :func:`recover` reads the records in
+order (mcap's stream reader), keeps every schema, channel, metadata and attachment
+record, decompresses each chunk and keeps its messages when the chunk is whole (its
+CRC, when present, is checked), skips a corrupt chunk and goes on, and stops at the first
+record it cannot read. The messages are written, in order, to a new, valid file; the
+report says what was saved and what was lost, per channel, with time ranges.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from labanrec.errors import InputError, RecordingFormatError
+from labanrec.mcapfile import RecordingWriter, check_derived_output
+
+MAX_RECORD_BYTES = 1 << 31
+"""A record claiming more than this is corrupt (and where reading stops)."""
+
+
+@dataclass
+class ChannelReport:
+    """What was saved of one channel."""
+
+    topic: str
+    saved: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+    expected: int | None = None
+
+    @property
+    def lost(self) -> int | None:
+        return None if self.expected is None else max(self.expected - self.saved, 0)
+
+
+@dataclass
+class RecoveryReport:
+    """What :func:`recover` saved and lost.
+
+    Attributes:
+        source: The damaged file.
+        output: The recovered file.
+        channels: Per channel: messages saved, their time range, and (when the source's
+            summary says how many there were) how many were lost.
+        chunks_saved: Chunks whose messages were kept.
+        chunks_lost: (start_ns, end_ns, why) of each chunk skipped.
+        stopped: Why reading stopped before the end of the file ("" when it did not).
+        metadata: Metadata records saved.
+    """
+
+    source: Path
+    output: Path
+    channels: dict[int, ChannelReport] = field(default_factory=dict)
+    chunks_saved: int = 0
+    chunks_lost: list[tuple[int, int, str]] = field(default_factory=list)
+    stopped: str = ""
+    metadata: int = 0
+
+    @property
+    def saved(self) -> int:
+        return sum(c.saved for c in self.channels.values())
+
+    @property
+    def complete(self) -> bool:
+        return not self.stopped and not self.chunks_lost
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "source": str(self.source),
+            "output": str(self.output),
+            "saved_messages": self.saved,
+            "channels": [
+                {
+                    "topic": c.topic,
+                    "saved": c.saved,
+                    "lost": c.lost,
+                    "first_s": None if c.first_ns is None else c.first_ns / 1e9,
+                    "last_s": None if c.last_ns is None else c.last_ns / 1e9,
+                }
+                for c in self.channels.values()
+            ],
+            "chunks_saved": self.chunks_saved,
+            "chunks_lost": [
+                {"start_s": a / 1e9, "end_s": b / 1e9, "why": why} for a, b, why in self.chunks_lost
+            ],
+            "stopped": self.stopped,
+            "metadata_records": self.metadata,
+        }
+
+
+def _expected_counts(path: Path) -> dict[int, int]:
+    """Message counts per channel from the source's summary, when it has a readable one."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as stream:
+            summary = make_reader(stream).get_summary()
+    except Exception:  # a damaged file: no summary to trust
+        return {}
+    if summary is None or summary.statistics is None:
+        return {}
+    return {int(k): int(v) for k, v in summary.statistics.channel_message_counts.items()}
+
+
+def recover(source: str | Path, output: str | Path, *, force: bool = False) -> RecoveryReport:
+    """Salvage ``source`` into ``output`` (a valid MCAP), reporting what was saved.
+
+    Raises:
+        InputError: no such file, or ``output`` exists without ``force``.
+        RecordingFormatError: not an MCAP file at all (wrong magic).
+    """
+    from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    source, output = Path(source), Path(output)
+    if not source.exists():
+        raise InputError("no such file", path=source)
+    with open(source, "rb") as stream:
+        if stream.read(8) != b"\x89MCAP0\r\n":
+            raise RecordingFormatError("not an MCAP file (wrong magic bytes)", path=source)
+    check_derived_output(source, output, force=force)
+    expected = _expected_counts(source)
+    report = RecoveryReport(source, output)
+    schemas: dict[int, Any] = {}
+    written: dict[int, int] = {}
+    pending: dict[int, Any] = {}
+    with RecordingWriter(output, force=force) as writer, open(source, "rb") as stream:
+
+        def channel_id(channel: Any) -> int | None:
+            if channel.id not in written:
+                schema = schemas.get(channel.schema_id)
+                if channel.schema_id and schema is None:
+                    return None
+                written[channel.id] = writer.raw_channel(
+                    channel.topic, channel.message_encoding,
+                    schema.name if schema else "", schema.encoding if schema else "",
+                    bytes(schema.data) if schema else b"", channel.metadata,
+                )  # fmt: skip
+                report.channels[channel.id] = ChannelReport(
+                    channel.topic, expected=expected.get(channel.id)
+                )
+            return written[channel.id]
+
+        def keep(message: Any) -> None:
+            channel = pending.get(message.channel_id)
+            target = None if channel is None else channel_id(channel)
+            if target is None:
+                return
+            writer.add_raw(target, message.log_time, message.publish_time, message.sequence,
+                           bytes(message.data))  # fmt: skip
+            entry = report.channels[message.channel_id]
+            entry.saved += 1
+            entry.first_ns = (
+                message.log_time
+                if entry.first_ns is None
+                else min(entry.first_ns, message.log_time)
+            )
+            entry.last_ns = (
+                message.log_time if entry.last_ns is None else max(entry.last_ns, message.log_time)
+            )
+
+        reader = StreamReader(stream, skip_magic=False, emit_chunks=True,
+                              record_size_limit=MAX_RECORD_BYTES)  # fmt: skip
+        records = reader.records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                break
+            except Exception as exc:  # whatever the damage, stop here and keep what came before
+                first = str(exc).strip().splitlines()[0] if str(exc).strip() else "the file ends mid-record"
+                report.stopped = f"{type(exc).__name__}: {first}"[:200]
+                break
+            if isinstance(record, Schema):
+                schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                pending.setdefault(record.id, record)
+            elif isinstance(record, Message):
+                keep(record)
+            elif isinstance(record, Chunk):
+                try:
+                    inner = _chunk_records(record)
+                except Exception as exc:
+                    report.chunks_lost.append((record.message_start_time,
+                                               record.message_end_time,
+                                               type(exc).__name__))  # fmt: skip
+                    continue
+                for item in inner:
+                    if isinstance(item, Schema):
+                        schemas.setdefault(item.id, item)
+                    elif isinstance(item, Channel):
+                        pending.setdefault(item.id, item)
+                    elif isinstance(item, Message):
+                        keep(item)
+                report.chunks_saved += 1
+            elif isinstance(record, Metadata):
+                writer.add_raw_metadata(record.name, record.metadata)
+                report.metadata += 1
+            elif isinstance(record, Attachment):
+                writer.add_attachment(record.name, record.media_type, bytes(record.data),
+                                      record.log_time, record.create_time)  # fmt: skip
+    return report
+
+
+def _chunk_records(chunk: Any) -> list[Any]:
+    """The records of a chunk, its CRC checked (raises on a corrupt chunk)."""
+    from mcap.stream_reader import breakup_chunk
+
+    return list(breakup_chunk(chunk, validate_crc=True))
+
+
+def format_report(report: RecoveryReport) -> str:
+    """A readable account of a recovery."""
+    lines = [f"recovered {report.saved} messages from {report.source} into {report.output}"]
+    for c in report.channels.values():
+        span = (
+            f"{c.first_ns / 1e9:.3f} .. {c.last_ns / 1e9:.3f} s"
+            if c.first_ns is not None and c.last_ns is not None
+            else "-"
+        )
+        lost = "" if c.lost is None else f", lost {c.lost}"
+        lines.append(f"  {c.topic:<24} saved {c.saved:>7}{lost}  ({span})")
+    lines.append(f"  chunks: {report.chunks_saved} saved, {len(report.chunks_lost)} lost")
+    for a, b, why in report.chunks_lost:
+        lines.append(f"    lost chunk {a / 1e9:.3f} .. {b / 1e9:.3f} s ({why})")
+    if report.stopped:
+        lines.append(f"  reading stopped: {report.stopped}")
+    lines.append(f"  metadata records: {report.metadata}")
+    return "\n".join(lines)

@@ -1,0 +1,139 @@
+"""Crash-safe recording and ``labanrec recover``: killed takes are salvaged, interrupted
+takes are valid files without recovery."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from labanrec.cli import main
+from labanrec.doctor import doctor
+from labanrec.recover import recover
+from tests.conftest import RECORDINGS
+
+PROGRESS = re.compile(r"(\d+\.\d+)/\d+\.\d+ s")
+
+
+def _start_recording(out: Path) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "labanrec", "record", "sad", "-o", str(out)],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        cwd=out.parent,
+    )
+
+
+def _wait_for_progress(proc: subprocess.Popen[bytes], at_least_s: float) -> str:
+    """Read the progress bar until it shows ``at_least_s`` recorded seconds."""
+    assert proc.stderr is not None
+    text = ""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        chunk = os.read(proc.stderr.fileno(), 4096).decode()
+        if not chunk:
+            break
+        text += chunk
+        found = PROGRESS.findall(text)
+        if found and float(found[-1]) >= at_least_s:
+            return text
+    raise AssertionError(f"no progress past {at_least_s} s: {text[-300:]}")
+
+
+def _joint_messages(path: Path) -> int:
+    with open(path, "rb") as stream:
+        return sum(1 for _ in make_reader(stream).iter_messages(topics=["/joint_states"]))
+
+
+def test_sigkill_mid_recording_is_recovered(tmp_path: Path) -> None:
+    out = tmp_path / "sad.mcap"
+    proc = _start_recording(out)
+    text = _wait_for_progress(proc, 3.0)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(30)
+    # The progress bar is printed after each block reaches the file: those messages
+    # were written before the kill (1000 Hz joint states).
+    written_s = float(PROGRESS.findall(text)[-1])
+    assert not out.exists()
+    temps = list(tmp_path.glob(".sad.mcap.*.tmp"))
+    assert len(temps) == 1
+    report = recover(temps[0], tmp_path / "saved.mcap")
+    joints = next(c for c in report.channels.values() if c.topic == "/joint_states")
+    assert joints.saved >= 0.99 * round(written_s * 1000)
+    assert _joint_messages(tmp_path / "saved.mcap") == joints.saved
+    assert doctor(tmp_path / "saved.mcap").clean
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_recording_is_a_valid_file(tmp_path: Path, sig: signal.Signals) -> None:
+    out = tmp_path / "sad.mcap"
+    proc = _start_recording(out)
+    _wait_for_progress(proc, 1.0)
+    proc.send_signal(sig)
+    assert proc.wait(60) == 130
+    assert out.exists()
+    assert not list(tmp_path.glob("*.tmp")) and not list(tmp_path.glob(".*.tmp"))
+    report = doctor(out)
+    assert report.clean, report.problems
+    assert _joint_messages(out) >= 1000
+
+
+def test_recover_of_a_whole_file_keeps_everything(tmp_path: Path) -> None:
+    source = RECORDINGS / "happy.mcap"
+    before = source.read_bytes()
+    report = recover(source, tmp_path / "copy.mcap")
+    assert report.complete and all(c.lost == 0 for c in report.channels.values())
+    assert source.read_bytes() == before
+    assert _joint_messages(tmp_path / "copy.mcap") == _joint_messages(source)
+
+
+def test_recover_a_corrupt_chunk_skips_it_and_goes_on(tmp_path: Path) -> None:
+    source = RECORDINGS / "happy.mcap"
+    data = bytearray(source.read_bytes())
+    with open(source, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    index = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)[1]
+    middle = index.chunk_start_offset + index.chunk_length // 2
+    data[middle] ^= 0xFF
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    report = recover(damaged, tmp_path / "saved.mcap")
+    assert len(report.chunks_lost) == 1 and report.chunks_saved == len(summary.chunk_indexes) - 1
+    joints = next(c for c in report.channels.values() if c.topic == "/joint_states")
+    assert joints.lost is not None and joints.lost > 0
+    problems = doctor(tmp_path / "saved.mcap").problems
+    assert any("/joint_states" in p and "gaps" in p for p in problems), problems
+    assert main(["recover", str(damaged), "-o", str(tmp_path / "cli.mcap")]) == 1
+    assert main(["recover", str(damaged), "-o", str(tmp_path / "cli.mcap")]) == 2  # no --force
+
+
+def test_recover_a_truncated_file_reports_time_ranges(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = (RECORDINGS / "angry.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    assert main(["recover", str(cut), "--json"]) == 1
+    out = capsys.readouterr().out
+    assert '"/joint_states"' in out and '"last_s"' in out
+    assert (tmp_path / "cut.recovered.mcap").exists()
+    assert doctor(tmp_path / "cut.recovered.mcap").clean
+
+
+def test_recover_refuses_what_is_not_mcap(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("hello")
+    assert main(["recover", str(bad), "-o", str(tmp_path / "o.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("labanrec: error:") and "notes.mcap" in err
+    assert not (tmp_path / "o.mcap").exists()
