@@ -1,0 +1,152 @@
+"""``labanrec doctor``: clean on every shipped recording, and finds each injected problem."""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from labanrec import cdr
+from labanrec.cli import main
+from labanrec.doctor import doctor
+from labanrec.mcapfile import RecordingWriter
+from tests.conftest import RECORDINGS
+
+SOURCE = RECORDINGS / "happy.mcap"
+
+Edit = Callable[[str, int, bytes], tuple[int, bytes] | None]
+
+
+def _copy(target: Path, *, edit: Edit | None = None, schema_text: str | None = None,
+          metadata: dict[str, str] | None = None) -> Path:  # fmt: skip
+    """Copy SOURCE record by record, changing what the test asks for."""
+    with open(SOURCE, "rb") as stream, RecordingWriter(target) as writer:
+        reader = make_reader(stream)
+        ids: dict[int, int] = {}
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if channel.id not in ids:
+                data = bytes(schema.data) if schema else b""
+                if schema_text is not None and channel.topic == "/joint_states":
+                    data = schema_text.encode()
+                ids[channel.id] = writer.raw_channel(
+                    channel.topic, channel.message_encoding,
+                    schema.name if schema else "", schema.encoding if schema else "",
+                    data, channel.metadata,
+                )  # fmt: skip
+            log_time, payload = message.log_time, bytes(message.data)
+            if edit is not None:
+                changed = edit(channel.topic, log_time, payload)
+                if changed is None:
+                    continue
+                log_time, payload = changed
+            writer.add_raw(ids[channel.id], log_time, log_time, message.sequence, payload)
+        for record in reader.iter_metadata():
+            values = dict(record.metadata)
+            if metadata is not None and record.name == "labanrec.session":
+                values.update(metadata)
+            writer.add_raw_metadata(record.name, values)
+    return target
+
+
+def test_clean_on_every_shipped_recording(shipped_recording: Path) -> None:
+    report = doctor(shipped_recording)
+    assert report.clean, report.problems
+    assert main(["doctor", str(shipped_recording)]) == 0
+
+
+def test_a_faithful_copy_is_clean(tmp_path: Path) -> None:
+    assert doctor(_copy(tmp_path / "copy.mcap")).clean
+
+
+def _truncated(tmp_path: Path) -> Path:
+    path = tmp_path / "truncated.mcap"
+    path.write_bytes(SOURCE.read_bytes()[:-5000])
+    return path
+
+
+def _bit_flip(tmp_path: Path) -> Path:
+    data = bytearray(SOURCE.read_bytes())
+    data[len(data) // 3] ^= 0x10
+    path = tmp_path / "flipped.mcap"
+    path.write_bytes(bytes(data))
+    return path
+
+
+def _wrong_schema(tmp_path: Path) -> Path:
+    return _copy(tmp_path / "schema.mcap", schema_text="float64[] position\n")
+
+
+def _time_backwards(tmp_path: Path) -> Path:
+    def edit(topic: str, t: int, payload: bytes) -> tuple[int, bytes]:
+        if topic == "/joint_states" and 2_000_000_000 < t < 2_010_000_000:
+            return t - 1_000_000_000, payload
+        return t, payload
+
+    return _copy(tmp_path / "backwards.mcap", edit=edit)
+
+
+def _out_of_limits(tmp_path: Path) -> Path:
+    def edit(topic: str, t: int, payload: bytes) -> tuple[int, bytes]:
+        if topic == "/joint_states" and 3_000_000_000 < t < 3_002_000_000:
+            q1 = float(cdr.decode_joint_states([payload]).position[0, 0])
+            old = struct.pack("<d", q1)
+            assert payload.count(old) == 1
+            return t, payload.replace(old, struct.pack("<d", 3.5))
+        return t, payload
+
+    return _copy(tmp_path / "limits.mcap", edit=edit)
+
+
+def _gap(tmp_path: Path) -> Path:
+    def edit(topic: str, t: int, payload: bytes) -> tuple[int, bytes] | None:
+        if topic == "/joint_states" and 1_000_000_000 < t < 1_500_000_000:
+            return None
+        return t, payload
+
+    return _copy(tmp_path / "gap.mcap", edit=edit)
+
+
+def _bad_metadata(tmp_path: Path) -> Path:
+    return _copy(tmp_path / "metadata.mcap", metadata={"rate_hz": json.dumps("fast")})
+
+
+def _not_json_metadata(tmp_path: Path) -> Path:
+    return _copy(tmp_path / "metadata-text.mcap", metadata={"rate_hz": "{not json"})
+
+
+def _wrong_magic(tmp_path: Path) -> Path:
+    path = tmp_path / "magic.mcap"
+    path.write_bytes(b"NOTMCAP!" + SOURCE.read_bytes()[8:])
+    return path
+
+
+INJECTED = {
+    _truncated: "truncated",
+    _bit_flip: "corrupt chunk",
+    _wrong_schema: "differs from schemas/ros2msg",
+    _time_backwards: "goes backwards",
+    _out_of_limits: "joint 1 leaves its limits",
+    _gap: "gaps longer than",
+    _bad_metadata: "metadata labanrec.session",
+    _not_json_metadata: "is not JSON",
+    _wrong_magic: "wrong magic",
+}
+
+
+@pytest.mark.parametrize("make", list(INJECTED), ids=[f.__name__[1:] for f in INJECTED])
+def test_finds_each_injected_problem(tmp_path: Path, make: Callable[[Path], Path]) -> None:
+    path = make(tmp_path)
+    before = path.read_bytes()
+    report = doctor(path)
+    assert any(INJECTED[make] in p for p in report.problems), report.problems
+    assert main(["doctor", str(path)]) == 1
+    assert path.read_bytes() == before
+
+
+def test_missing_file_is_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["doctor", str(tmp_path / "nope.mcap")]) == 2
+    assert "nope.mcap" in capsys.readouterr().err
