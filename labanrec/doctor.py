@@ -21,6 +21,7 @@ import numpy as np
 
 from labanrec import robot
 from labanrec.errors import InputError
+from labanrec.recover import describe_read_error
 from labanrec.ros2msg import SCHEMA_DIR
 
 METADATA_SCHEMAS = {
@@ -71,7 +72,8 @@ def doctor(path: str | Path) -> DoctorReport:
     path = Path(path)
     report = DoctorReport(path)
     try:
-        data_head = path.read_bytes()[:8]
+        with open(path, "rb") as stream:
+            data_head = stream.read(8)
         size = path.stat().st_size
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror or exc}", path=path) from None
@@ -116,11 +118,8 @@ def doctor(path: str | Path) -> DoctorReport:
             except StopIteration:
                 break
             except Exception as exc:  # the damage itself: report it and stop reading
-                first = str(exc).strip().splitlines()[0] if str(exc).strip() else "the file ends mid-record"
                 report.problems.append(
-                    f"unreadable record after byte {stream.tell()}: {type(exc).__name__} {first}"[
-                        :240
-                    ]
+                    f"unreadable record after byte {stream.tell()}: {describe_read_error(exc)}"
                 )
                 break
             if isinstance(record, Schema):

@@ -173,8 +173,7 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
             except StopIteration:
                 break
             except Exception as exc:  # whatever the damage, stop here and keep what came before
-                first = str(exc).strip().splitlines()[0] if str(exc).strip() else "the file ends mid-record"
-                report.stopped = f"{type(exc).__name__}: {first}"[:200]
+                report.stopped = describe_read_error(exc)
                 break
             if isinstance(record, Schema):
                 schemas.setdefault(record.id, record)
@@ -205,6 +204,13 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
                 writer.add_attachment(record.name, record.media_type, bytes(record.data),
                                       record.log_time, record.create_time)  # fmt: skip
     return report
+
+
+def describe_read_error(exc: BaseException) -> str:
+    """One line for a record the stream reader could not read."""
+    text = str(exc).strip()
+    first = text.splitlines()[0] if text else "the file ends mid-record"
+    return f"{type(exc).__name__}: {first}"[:200]
 
 
 def _chunk_records(chunk: Any) -> list[Any]:

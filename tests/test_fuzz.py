@@ -1,0 +1,167 @@
+"""A seeded mutation fuzzer over the shipped recordings.
+
+Each case damages one recording (truncation at a chunk or record boundary or at a random
+offset, random bit flips, a record length overwritten) and runs one command that reads
+files on it, in-process. Every case must end in the command's documented exit codes
+(0 or 2; ``doctor`` and ``recover`` may also answer 1, "problems found" and "something
+was lost"), with the one-line error on 2, within a time bound, leaving no output behind
+but the command's finished result.
+"""
+
+from __future__ import annotations
+
+import random
+import signal
+import struct
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from types import FrameType
+
+import pytest
+from mcap.reader import make_reader
+
+from labanrec.cli import main
+from tests.conftest import EXPRESSION_NAMES, RECORDINGS
+
+SEED = 20261212
+CASES = 1200
+CASE_TIMEOUT_S = 20
+COMMANDS = ("info", "annotate", "doctor", "recover", "info", "annotate", "doctor", "recover",
+            "retime", "replay")  # fmt: skip
+
+
+class CaseTimeout(BaseException):
+    """Raised by the alarm when a case runs too long (not an Exception: nothing catches it)."""
+
+
+@contextmanager
+def _time_bound(seconds: int) -> Iterator[None]:
+    def expired(signum: int, frame: FrameType | None) -> None:
+        raise CaseTimeout(f"case ran longer than {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _record_offsets(data: bytes) -> list[int]:
+    """Where each top-level record starts (after the magic)."""
+    offsets, at = [], 8
+    while at + 9 <= len(data):
+        offsets.append(at)
+        (length,) = struct.unpack_from("<Q", data, at + 1)
+        at += 9 + length
+    return offsets
+
+
+def _chunk_boundaries(path: Path) -> list[int]:
+    with open(path, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    out = []
+    for index in summary.chunk_indexes:
+        out += [index.chunk_start_offset, index.chunk_start_offset + index.chunk_length]
+    return sorted(set(out))
+
+
+def _mutations(rng: random.Random) -> Iterator[tuple[str, str, bytes]]:
+    """(recording, description, damaged bytes), CASES of them, in a seeded order."""
+    sources = {name: (RECORDINGS / f"{name}.mcap").read_bytes() for name in EXPRESSION_NAMES}
+    boundaries = {name: _chunk_boundaries(RECORDINGS / f"{name}.mcap") for name in sources}
+    records = {name: _record_offsets(data) for name, data in sources.items()}
+    # Every chunk boundary of every recording, truncated there, comes first.
+    for name, cuts in boundaries.items():
+        for cut in cuts:
+            yield name, f"truncated at chunk boundary {cut}", sources[name][:cut]
+    kinds = ("truncate", "bit flips", "length", "record boundary")
+    made = sum(len(c) for c in boundaries.values())
+    while made < CASES:
+        name = rng.choice(EXPRESSION_NAMES)
+        data = bytearray(sources[name])
+        kind = kinds[made % len(kinds)]
+        if kind == "truncate":
+            cut = rng.randrange(0, len(data))
+            yield name, f"truncated at {cut}", bytes(data[:cut])
+        elif kind == "record boundary":
+            cut = rng.choice(records[name])
+            yield name, f"truncated at record {cut}", bytes(data[:cut])
+        elif kind == "bit flips":
+            where = [rng.randrange(0, len(data)) for _ in range(rng.randint(1, 8))]
+            for at in where:
+                data[at] ^= 1 << rng.randrange(8)
+            yield name, f"bits flipped at {where}", bytes(data)
+        else:
+            at = rng.choice(records[name])
+            length = rng.choice([0, 1, 2**31, 2**63 - 1, 2**64 - 1, rng.randrange(2**40)])
+            struct.pack_into("<Q", data, at + 1, length)
+            yield name, f"record at {at} claims length {length}", bytes(data)
+        made += 1
+
+
+def _argv(command: str, source: Path, out: Path) -> list[str]:
+    if command == "annotate":
+        return ["annotate", "--no-write", str(source)]
+    if command == "recover":
+        return ["recover", str(source), "-o", str(out)]
+    if command == "retime":
+        return ["retime", str(source), "--time", "sustained", "-o", str(out)]
+    if command == "replay":
+        return ["replay", "--dry-run", str(source), "-o", str(out)]
+    return [command, str(source)]
+
+
+ALLOWED = {"doctor": {0, 1, 2}, "recover": {0, 1, 2}}
+
+
+def test_damaged_recordings_never_crash(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rng = random.Random(SEED)
+    failures: list[str] = []
+    counts: dict[int, int] = {}
+    n = 0
+    for n, (name, what, damaged) in enumerate(_mutations(rng), start=1):
+        folder = tmp_path / f"case{n}"
+        folder.mkdir()
+        source = folder / f"{name}.mcap"
+        source.write_bytes(damaged)
+        out = folder / "out.mcap"
+        command = COMMANDS[n % len(COMMANDS)]
+        try:
+            with _time_bound(CASE_TIMEOUT_S):
+                code = main(_argv(command, source, out))
+        except CaseTimeout as exc:
+            failures.append(f"{name} {what}: {command}: {exc}")
+            continue
+        captured = capsys.readouterr()
+        counts[code] = counts.get(code, 0) + 1
+        left = sorted(p.name for p in folder.iterdir() if p != source)
+        expected_left = ["out.mcap"] if code in (0, 1) and command in ("recover", "retime") else []
+        if command == "replay" and code == 0:
+            expected_left = left  # a dry run writes nothing or its plan; checked elsewhere
+        problem = ""
+        if code not in ALLOWED.get(command, {0, 2}):
+            problem = f"exit {code}: {captured.err.strip()[-200:]}"
+        elif code == 2 and not (
+            captured.err.strip().splitlines()[-1].startswith("labanrec: error: ")
+            and str(source) in captured.err
+        ):
+            problem = f"error line not as documented: {captured.err.strip()[-200:]}"
+        elif "Traceback" in captured.err:
+            problem = "a traceback without --debug"
+        elif left != expected_left:
+            problem = f"left behind {left}"
+        elif source.read_bytes() != damaged:
+            problem = "the input was modified"
+        if problem:
+            failures.append(f"{name} {what}: {command}: {problem}")
+        for p in folder.iterdir():
+            p.unlink()
+        folder.rmdir()
+    assert n >= 1000
+    assert not failures, f"{len(failures)} of {n} cases failed:\n" + "\n".join(failures[:20])
+    # The fuzzer must reach both outcomes, or it is not testing anything.
+    assert counts.get(2, 0) > 100 and counts.get(0, 0) + counts.get(1, 0) > 50, counts
