@@ -58,8 +58,8 @@ def cli(debug: bool) -> None:
 @click.option(
     "-o",
     "--output",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="MCAP file to write (default: EXPRESSION.mcap).",
+    type=click.Path(path_type=Path),
+    help="MCAP file to write (default: EXPRESSION.mcap); the folder for `record all`.",
 )
 @click.option(
     "--seed",
@@ -105,6 +105,8 @@ def record(
             raise click.UsageError("--interactive records one expression, not all")
         _record_all(output or Path("recordings"), seed, rate_hz, force, quiet)
         return
+    if output is not None and output.is_dir():
+        raise click.BadParameter(f"{output} is a folder: give the file to write", param_hint="-o")
     chosen = get_expression(expression)
     path = output if output is not None else Path(f"{chosen.name}.mcap")
     config = RecordConfig(expression=chosen, output=path, seed=seed, rate_hz=rate_hz, force=force)

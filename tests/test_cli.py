@@ -14,6 +14,7 @@ import pytest
 
 from labanrec import mcapfile
 from labanrec.cli import main
+from tests.conftest import EXPRESSION_NAMES
 
 
 def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -151,3 +152,15 @@ def test_help_and_version() -> None:
     """--help and --version exit 0."""
     assert _run("--help").returncode == 0
     assert _run("--version").returncode == 0
+
+
+def test_record_all_takes_an_existing_folder_and_one_take_refuses_it(tmp_path: Path) -> None:
+    from labanrec.cli import main as run_main
+
+    assert run_main(["record", "happy", "-o", str(tmp_path), "--quiet"]) == 2
+    assert list(tmp_path.iterdir()) == []
+    # `record all -o FOLDER` (the README's regeneration command) accepts a folder that exists.
+    assert run_main(["record", "all", "-o", str(tmp_path), "--quiet"]) == 0
+    assert sorted(p.name for p in tmp_path.glob("*.mcap")) == sorted(
+        f"{name}.mcap" for name in EXPRESSION_NAMES
+    )
