@@ -1,0 +1,104 @@
+"""Every command that reads files answers unusable input the same way: exit 2, the line
+``labanrec: error: FILE: what is wrong`` (no traceback), the input untouched, no output."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from labanrec import mcapfile, robot
+from labanrec.cli import main
+from labanrec.mcapfile import RecordingWriter
+from labanrec.ros2msg import SCHEMA_DIR
+from tests.conftest import RECORDINGS
+from tests.test_annotate_cli import _bad_files, _write_joint_file
+
+JOINT_STATE_MSG = (SCHEMA_DIR / "ros2msg" / "sensor_msgs__msg__JointState.msg").read_bytes()
+
+
+def _more_bad_files(tmp_path: Path) -> dict[str, Path]:
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "angry.mcap")
+    data = (RECORDINGS / "angry.mcap").read_bytes()
+    files = {}
+    files["wrong magic"] = tmp_path / "magic.mcap"
+    files["wrong magic"].write_bytes(b"\x89MCAX0\r\n" + data[8:])
+    huge = bytearray(data)
+    summary = mcapfile.summary(RECORDINGS / "angry.mcap")
+    first_chunk = min(index.chunk_start_offset for index in summary.chunk_indexes)
+    struct.pack_into("<Q", huge, first_chunk + 1, 2**62)  # the first chunk claims 4 EiB
+    files["huge record length"] = tmp_path / "huge.mcap"
+    files["huge record length"].write_bytes(bytes(huge))
+    inf = batch.position.copy()
+    inf[50, 0] = np.inf
+    files["infinite value"] = tmp_path / "inf.mcap"
+    _write_joint_file(files["infinite value"], robot.JOINT_NAMES, inf, batch.stamps_ns)
+    files["unknown encoding"] = tmp_path / "protobuf.mcap"
+    with RecordingWriter(files["unknown encoding"]) as writer:
+        cid = writer.raw_channel("/joint_states", "protobuf", "sensor_msgs/msg/JointState",
+                                 "protobuf", b"\x0a\x00")  # fmt: skip
+        for k in range(100):
+            writer.add_raw(cid, 1_000_000 * (k + 1), 1_000_000 * (k + 1), k, b"\x08\x01")
+    files["schema does not match payload"] = tmp_path / "mismatch.mcap"
+    with RecordingWriter(files["schema does not match payload"]) as writer:
+        cid = writer.raw_channel("/joint_states", "cdr", "sensor_msgs/msg/JointState",
+                                 "ros2msg", JOINT_STATE_MSG)  # fmt: skip
+        for k in range(100):  # a std_msgs/String payload under the JointState schema
+            writer.add_raw(cid, 1_000_000 * (k + 1), 1_000_000 * (k + 1), k,
+                           b"\x00\x01\x00\x00\x06\x00\x00\x00hello\x00")  # fmt: skip
+    return files
+
+
+# `info` summarises a file from its summary section, like `ros2 bag info`; what is inside
+# the messages (and the chunks themselves) is `labanrec doctor`'s to check. For these it
+# answers 0.
+INFO_READS_FINE = {
+    "no JointState",
+    "six joints",
+    "NaN",
+    "time backwards",
+    "infinite value",
+    "huge record length",
+}
+
+
+def _argv(command: str, path: Path, out: Path) -> list[str]:
+    return {
+        "info": ["info", str(path)],
+        "annotate": ["annotate", str(path), "-o", str(out)],
+        "retime": ["retime", str(path), "--time", "sustained", "-o", str(out)],
+        "replay": ["replay", str(path), "-o", str(out), "--quiet"],
+    }[command]
+
+
+@pytest.mark.parametrize("command", ["info", "annotate", "retime", "replay"])
+def test_every_reader_refuses_bad_files_in_one_line(
+    tmp_path: Path, command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    files = _bad_files(tmp_path) | _more_bad_files(tmp_path)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    for problem, path in files.items():
+        before = path.read_bytes()
+        code = main(_argv(command, path, out_dir / "out.mcap"))
+        err = capsys.readouterr().err.strip()
+        if command == "info" and problem in INFO_READS_FINE:
+            assert code == 0 and not err, (problem, err)
+            continue
+        assert code == 2, (problem, err)
+        assert len(err.splitlines()) == 1 and err.startswith(f"labanrec: error: {path}"), (
+            problem,
+            err,
+        )
+        assert "Traceback" not in err
+        assert path.read_bytes() == before, problem
+        assert list(out_dir.iterdir()) == [], (problem, list(out_dir.iterdir()))
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_debug_shows_the_traceback(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = _more_bad_files(tmp_path)["wrong magic"]
+    assert main(["--debug", "info", str(path)]) == 2
+    assert "Traceback" in capsys.readouterr().err
