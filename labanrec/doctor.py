@@ -20,8 +20,9 @@ from typing import Any
 import numpy as np
 
 from labanrec import robot
+from labanrec.channel_reader import MAGIC
 from labanrec.errors import InputError
-from labanrec.recover import describe_read_error
+from labanrec.recover import LostChunk, ReadStopped, salvage_records
 from labanrec.ros2msg import SCHEMA_DIR
 
 METADATA_SCHEMAS = {
@@ -30,7 +31,6 @@ METADATA_SCHEMAS = {
     "labanrec.retime": "labanrec.retime.schema.json",
     "labanrec.replay": "labanrec.replay.schema.json",
 }
-MAGIC = b"\x89MCAP0\r\n"
 GAP_FACTOR = 5.0
 
 
@@ -67,7 +67,6 @@ def doctor(path: str | Path) -> DoctorReport:
         InputError: the file does not exist or cannot be opened.
     """
     from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
-    from mcap.stream_reader import StreamReader, breakup_chunk
 
     path = Path(path)
     report = DoctorReport(path)
@@ -109,42 +108,25 @@ def doctor(path: str | Path) -> DoctorReport:
             joint_payloads[record.channel_id].append((record.log_time, bytes(record.data)))
 
     with open(path, "rb") as stream:
-        reader = StreamReader(stream, emit_chunks=True, validate_crcs=True,
-                              record_size_limit=1 << 31)  # fmt: skip
-        records = reader.records
-        while True:
-            try:
-                record = next(records)
-            except StopIteration:
-                break
-            except Exception as exc:  # the damage itself: report it and stop reading
+        for record in salvage_records(stream):
+            if isinstance(record, ReadStopped):
                 report.problems.append(
-                    f"unreadable record after byte {stream.tell()}: {describe_read_error(exc)}"
+                    f"unreadable record after byte {record.offset}: {record.why}"
                 )
-                break
-            if isinstance(record, Schema):
+            elif isinstance(record, LostChunk):
+                chunks += 1
+                report.problems.append(
+                    f"corrupt chunk ({record.start_ns / 1e9:.3f} .. {record.end_ns / 1e9:.3f} s): "
+                    f"{record.why}"
+                )
+            elif isinstance(record, Chunk):
+                chunks += 1
+            elif isinstance(record, Schema):
                 schemas.setdefault(record.id, record)
             elif isinstance(record, Channel):
                 channels.setdefault(record.id, record)
             elif isinstance(record, Message):
                 message(record)
-            elif isinstance(record, Chunk):
-                chunks += 1
-                try:
-                    inner = breakup_chunk(record, validate_crc=True)
-                except Exception as exc:
-                    report.problems.append(
-                        f"corrupt chunk ({record.message_start_time / 1e9:.3f} .. "
-                        f"{record.message_end_time / 1e9:.3f} s): {type(exc).__name__}"
-                    )
-                    continue
-                for item in inner:
-                    if isinstance(item, Schema):
-                        schemas.setdefault(item.id, item)
-                    elif isinstance(item, Channel):
-                        channels.setdefault(item.id, item)
-                    elif isinstance(item, Message):
-                        message(item)
             elif isinstance(record, Metadata):
                 metadata[record.name] = dict(record.metadata)
             elif isinstance(record, Statistics):

@@ -12,15 +12,69 @@ report says what was saved and what was lost, per channel, with time ranges.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
+from labanrec.channel_reader import MAGIC
 from labanrec.errors import InputError, RecordingFormatError
 from labanrec.mcapfile import RecordingWriter, check_derived_output
 
 MAX_RECORD_BYTES = 1 << 31
 """A record claiming more than this is corrupt (and where reading stops)."""
+
+
+@dataclass(frozen=True)
+class LostChunk:
+    """A chunk whose CRC or compression failed (its messages are skipped)."""
+
+    start_ns: int
+    end_ns: int
+    why: str
+
+
+@dataclass(frozen=True)
+class ReadStopped:
+    """The first record that could not be read; nothing after it is read."""
+
+    offset: int
+    why: str
+
+
+def salvage_records(stream: BinaryIO) -> Iterator[Any]:
+    """Every record of an MCAP stream that can be read, in file order, never raising.
+
+    Top-level records are yielded as they are; a whole chunk is yielded (the Chunk record
+    itself) followed by its records; a corrupt chunk yields a :class:`LostChunk` and
+    reading goes on; the first unreadable record yields a :class:`ReadStopped` and ends.
+    Shared by :func:`recover` and ``labanrec doctor``.
+    """
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    reader = StreamReader(stream, emit_chunks=True, validate_crcs=True,
+                          record_size_limit=MAX_RECORD_BYTES)  # fmt: skip
+    records = reader.records
+    while True:
+        try:
+            record = next(records)
+        except StopIteration:
+            return
+        except Exception as exc:  # whatever the damage, stop here; what came before stands
+            yield ReadStopped(stream.tell(), describe_read_error(exc))
+            return
+        if not isinstance(record, Chunk):
+            yield record
+            continue
+        try:
+            inner = list(breakup_chunk(record, validate_crc=True))
+        except Exception as exc:  # a corrupt chunk: skip it, the next may be whole
+            yield LostChunk(record.message_start_time, record.message_end_time,
+                            type(exc).__name__)  # fmt: skip
+            continue
+        yield record
+        yield from inner
 
 
 @dataclass
@@ -115,13 +169,12 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
         RecordingFormatError: not an MCAP file at all (wrong magic).
     """
     from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
 
     source, output = Path(source), Path(output)
     if not source.exists():
         raise InputError("no such file", path=source)
     with open(source, "rb") as stream:
-        if stream.read(8) != b"\x89MCAP0\r\n":
+        if stream.read(len(MAGIC)) != MAGIC:
             raise RecordingFormatError("not an MCAP file (wrong magic bytes)", path=source)
     check_derived_output(source, output, force=force)
     expected = _expected_counts(source)
@@ -164,39 +217,19 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
                 message.log_time if entry.last_ns is None else max(entry.last_ns, message.log_time)
             )
 
-        reader = StreamReader(stream, skip_magic=False, emit_chunks=True,
-                              record_size_limit=MAX_RECORD_BYTES)  # fmt: skip
-        records = reader.records
-        while True:
-            try:
-                record = next(records)
-            except StopIteration:
-                break
-            except Exception as exc:  # whatever the damage, stop here and keep what came before
-                report.stopped = describe_read_error(exc)
-                break
-            if isinstance(record, Schema):
+        for record in salvage_records(stream):
+            if isinstance(record, ReadStopped):
+                report.stopped = record.why
+            elif isinstance(record, LostChunk):
+                report.chunks_lost.append((record.start_ns, record.end_ns, record.why))
+            elif isinstance(record, Chunk):
+                report.chunks_saved += 1
+            elif isinstance(record, Schema):
                 schemas.setdefault(record.id, record)
             elif isinstance(record, Channel):
                 pending.setdefault(record.id, record)
             elif isinstance(record, Message):
                 keep(record)
-            elif isinstance(record, Chunk):
-                try:
-                    inner = _chunk_records(record)
-                except Exception as exc:
-                    report.chunks_lost.append((record.message_start_time,
-                                               record.message_end_time,
-                                               type(exc).__name__))  # fmt: skip
-                    continue
-                for item in inner:
-                    if isinstance(item, Schema):
-                        schemas.setdefault(item.id, item)
-                    elif isinstance(item, Channel):
-                        pending.setdefault(item.id, item)
-                    elif isinstance(item, Message):
-                        keep(item)
-                report.chunks_saved += 1
             elif isinstance(record, Metadata):
                 writer.add_raw_metadata(record.name, record.metadata)
                 report.metadata += 1
@@ -211,13 +244,6 @@ def describe_read_error(exc: BaseException) -> str:
     text = str(exc).strip()
     first = text.splitlines()[0] if text else "the file ends mid-record"
     return f"{type(exc).__name__}: {first}"[:200]
-
-
-def _chunk_records(chunk: Any) -> list[Any]:
-    """The records of a chunk, its CRC checked (raises on a corrupt chunk)."""
-    from mcap.stream_reader import breakup_chunk
-
-    return list(breakup_chunk(chunk, validate_crc=True))
 
 
 def format_report(report: RecoveryReport) -> str:

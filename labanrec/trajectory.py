@@ -217,13 +217,13 @@ def iter_raw_messages(path: Path, topic: str, type_name: str) -> Iterator[tuple[
     """
     from mcap.reader import make_reader
 
-    from labanrec.channel_reader import iter_channel_batches
+    from labanrec.channel_reader import MAGIC, iter_channel_batches
     from labanrec.mcapfile import _READ_ERRORS, _read_failure
 
     short = type_name.replace("/msg/", "/")
     try:
         with open(path, "rb") as stream:
-            if stream.read(8) != b"\x89MCAP0\r\n":
+            if stream.read(len(MAGIC)) != MAGIC:
                 raise RecordingFormatError("not an MCAP file (wrong magic bytes)", path=path)
             stream.seek(0)
             reader = make_reader(stream)
