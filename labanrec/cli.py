@@ -475,6 +475,26 @@ def doctor(file: Path, as_json: bool) -> None:
 
 
 @cli.command()
+@click.argument("files", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("labanrec-plot.png"),
+    show_default=True,
+    help="PNG to write.",
+)
+@click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
+@click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+def plot(files: tuple[Path, ...], output: Path, topic: str, force: bool) -> None:
+    """A PNG of end-effector paths (top, side) and speed profiles, one column per file."""
+    from labanrec.plot import plot as run_plot
+
+    written = run_plot(list(files), output, force=force, topic=topic)
+    click.echo(f"wrote {written}: {len(files)} files, 3 panels each")
+
+
+@cli.command()
 @click.option(
     "-o",
     "--output",
