@@ -495,6 +495,26 @@ def plot(files: tuple[Path, ...], output: Path, topic: str, force: bool) -> None
 
 
 @cli.command()
+@click.argument("files", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option(
+    "--save",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write a Rerun recording (.rrd) instead of opening a viewer.",
+)
+@click.option("--spawn", is_flag=True, help="Open a Rerun viewer (the default without --save).")
+@click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
+@click.option("--force", is_flag=True, help="Overwrite an existing output file.")
+def view(files: tuple[Path, ...], save: Path | None, spawn: bool, topic: str, force: bool) -> None:
+    """Show recordings in Rerun: the arm moving, its path, plots and Laban labels."""
+    from labanrec.view import view as run_view
+
+    written = run_view(list(files), save=save, spawn=spawn or save is None, force=force,
+                       topic=topic)  # fmt: skip
+    if written is not None:
+        click.echo(f"wrote {written}: open it with `rerun {written}`")
+
+
+@cli.command()
 @click.option(
     "-o",
     "--output",

@@ -1,0 +1,189 @@
+"""``labanrec view``: one or more joint recordings as a Rerun recording (.rrd) or live.
+
+For each file, under an entity named after it: the Panda with its meshes (rerun's URDF
+support, from example-robot-data's URDF with the ``package://`` paths resolved) moving
+with the file's joint stream on the shared ``time`` timeline (seconds from each file's
+first sample); the end-effector path (forward kinematics, as the annotator computes it)
+as line segments coloured by speed; the lines A, B, C and the waypoints; time series of
+the seven joints and of the end-effector speed; and the annotator's labels: one text
+log entry per movement and retreat at its time, and a document with every label, its
+measured value, threshold and margin, and the check result. The blueprint puts one
+column per file: the 3D view, the plots and the labels.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import secrets
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from labanrec import robot, workspace
+from labanrec.errors import InputError, OutputExistsError
+
+TIMELINE = "time"
+PATH_RATE_HZ = 50.0
+"""The end-effector path is drawn from the kinematics grid thinned to this rate."""
+
+
+def _entity_names(paths: Sequence[Path]) -> list[str]:
+    names: list[str] = []
+    for path in paths:
+        base = re.sub(r"[^A-Za-z0-9_-]+", "_", path.name.removesuffix(".mcap")) or "file"
+        name, k = base, 2
+        while name in names:
+            name, k = f"{base}_{k}", k + 1
+        names.append(name)
+    return names
+
+
+def _speed_colours(speed_m_s: np.ndarray, peak_m_s: float) -> np.ndarray:
+    """Viridis-like ramp (dark blue, slow, to yellow, fast) as RGB bytes."""
+    u = np.clip(speed_m_s / max(peak_m_s, 1e-9), 0.0, 1.0)[:, None]
+    slow, fast = np.array([68, 1, 84]), np.array([253, 231, 37])
+    return (slow + u * (fast - slow)).astype(np.uint8)
+
+
+def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
+    import rerun as rr
+    from rerun.urdf import UrdfTree
+
+    from labanrec import descriptors, mcapfile
+    from labanrec.annotate import annotate
+    from labanrec.trajectory import load_trajectory
+
+    trajectory = load_trajectory(path, topic=topic)
+    annotation = annotate(path, topic=topic)
+    kin = descriptors.kinematics(trajectory)
+    tree = UrdfTree.from_file_path(urdf, entity_path_prefix=name,
+                                   frame_prefix=f"{name}/",
+                                   static_transform_entity_path=f"{name}/tf_static")  # fmt: skip
+    tree.log_urdf_to_recording(rec)
+    times = [rr.TimeColumn(TIMELINE, duration=trajectory.time_s)]
+    arm = list(robot.ARM_JOINT_NAMES)
+    for joint in tree.joints():
+        if joint.name in arm:
+            values = trajectory.q_rad[:, arm.index(joint.name)]
+        elif joint.name in robot.FINGER_JOINT_NAMES and trajectory.finger_m.shape[1] == 2:
+            values = trajectory.finger_m[:, robot.FINGER_JOINT_NAMES.index(joint.name)]
+        else:
+            continue
+        columns = joint.compute_transform_columns(values.tolist(), clamp=False)
+        rec.send_columns(f"{name}/joint_transforms/{joint.name}", indexes=times, columns=columns)
+    for j in range(7):
+        rec.send_columns(f"{name}/plots/joints/{arm[j]}", indexes=times,
+                         columns=rr.Scalars.columns(scalars=trajectory.q_rad[:, j]))  # fmt: skip
+    speed = np.linalg.norm(kin.velocity_m_s, axis=1)
+    grid = [rr.TimeColumn(TIMELINE, duration=kin.time_s)]
+    rec.send_columns(f"{name}/plots/ee_speed", indexes=grid,
+                     columns=rr.Scalars.columns(scalars=speed))  # fmt: skip
+    step = max(int(round(len(kin.time_s) / max(kin.time_s[-1], 1e-9) / PATH_RATE_HZ)), 1)
+    points = kin.position_m[::step]
+    segments = np.stack([points[:-1], points[1:]], axis=1)
+    rec.log(f"{name}/ee_path", rr.LineStrips3D(segments, colors=_speed_colours(speed[::step][:-1],
+            float(np.max(speed))), radii=0.003), static=True)  # fmt: skip
+    lines = {k: (line.start_m, line.end_m) for k, line in workspace.LINES.items()}
+    rec.log(f"{name}/lines", rr.LineStrips3D([np.array(v) for v in lines.values()],
+            colors=[line.rgba[:3] for line in workspace.LINES.values()], radii=0.006,
+            labels=list(lines)), static=True)  # fmt: skip
+    session = mcapfile.read_metadata(path).get("labanrec.session") or {}
+    wp = session.get("waypoints") if isinstance(session, dict) else None
+    if isinstance(wp, dict):
+        try:
+            waypoints = np.asarray(wp.get("positions_m"), dtype=np.float64).reshape(-1, 3)
+            rec.log(f"{name}/waypoints", rr.Points3D(waypoints, radii=0.015,
+                    colors=[20, 20, 20]), static=True)  # fmt: skip
+        except (TypeError, ValueError):
+            pass
+    for m in annotation.movements:
+        rec.set_time(TIMELINE, duration=m.start_s)
+        rec.log(f"{name}/labels", rr.TextLog(
+            f"movement {m.label}: {m.duration_s:.2f} s, {m.waypoint_count} waypoints, "
+            f"straightness {m.straightness:.3f}, {len(m.retreats)} retreats"))  # fmt: skip
+        for r in m.retreats:
+            rec.set_time(TIMELINE, duration=r["start_s"])
+            rec.log(f"{name}/labels", rr.TextLog(
+                f"retreat {r['start_s']:.2f}-{r['end_s']:.2f} s, {r['amplitude_m'] * 100:.1f} cm",
+                level="WARN"))  # fmt: skip
+    rows = [f"| {lb.feature} | {lb.value} | {lb.measured:.4g} | {lb.threshold:.4g} | "
+            f"{lb.margin:+.4g} |" for lb in annotation.labels.values()]  # fmt: skip
+    check = "no expression to check against"
+    if annotation.expected:
+        verdict = "matches" if not annotation.violations else "does not match"
+        check = f"{verdict} **{annotation.expected}**"
+    text = "\n".join([f"### {path.name}", "", check, "",
+                      "| feature | label | measured | threshold | margin |",
+                      "|---|---|---:|---:|---:|", *rows])  # fmt: skip
+    rec.log(f"{name}/summary", rr.TextDocument(text, media_type="text/markdown"), static=True)
+
+
+def blueprint(names: Sequence[str]) -> Any:
+    """One column per file: the 3D view above its plots, its labels and its summary."""
+    import rerun.blueprint as rrb
+
+    columns = [
+        rrb.Vertical(
+            rrb.Spatial3DView(name=name, origin="/", contents=[f"/{name}/**"]),
+            rrb.TimeSeriesView(name=f"{name} joints (rad)", origin=f"/{name}/plots/joints"),
+            rrb.TimeSeriesView(name=f"{name} speed (m/s)", origin=f"/{name}/plots/ee_speed"),
+            rrb.Horizontal(
+                rrb.TextLogView(name=f"{name} labels", origin=f"/{name}/labels"),
+                rrb.TextDocumentView(name=f"{name} summary", origin=f"/{name}/summary"),
+            ),
+            row_shares=[3, 1, 1, 1.5],
+        )
+        for name in names
+    ]
+    return rrb.Blueprint(rrb.Horizontal(*columns), collapse_panels=True)
+
+
+def view(paths: Sequence[str | Path], *, save: str | Path | None = None, spawn: bool = False,
+         force: bool = False, topic: str = "/joint_states") -> Path | None:  # fmt: skip
+    """Log ``paths`` to Rerun: to the .rrd ``save`` (temporary file, then rename) and/or a
+    spawned viewer. Returns the .rrd written, if any.
+
+    Raises:
+        OutputExistsError: ``save`` exists and ``force`` is False.
+        InputError: an input is unusable.
+    """
+    import rerun as rr
+
+    files = [Path(p) for p in paths]
+    if not files:
+        raise InputError("no file to view")
+    target = Path(save) if save is not None else None
+    if target is not None:
+        if target.suffix != ".rrd":
+            raise InputError("a Rerun recording is written as .rrd: name it so", path=target)
+        if target.exists() and not force:
+            raise OutputExistsError("exists; pass --force to overwrite it", path=target)
+    for path in files:
+        if not path.is_file():
+            raise InputError("no such file", path=path)
+    names = _entity_names(files)
+    rec = rr.RecordingStream("labanrec_view", recording_id=f"labanrec-view-{secrets.token_hex(4)}")
+    temp = None
+    if target is not None:
+        temp = target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp")
+        rec.save(temp, default_blueprint=blueprint(names))
+    if spawn:
+        rec.spawn(connect=target is None, default_blueprint=blueprint(names))
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            urdf = Path(folder) / "panda.urdf"
+            urdf.write_text(robot.resolve_package_paths(robot.urdf_text()))
+            for path, name in zip(files, names, strict=True):
+                _log_file(rec, urdf, path, name, topic)
+        rec.flush()
+        rec.disconnect()
+        if temp is not None and target is not None:
+            os.replace(temp, target)
+    finally:
+        if temp is not None:
+            temp.unlink(missing_ok=True)
+    return target

@@ -1,0 +1,65 @@
+"""``labanrec view --save``: a Rerun recording that verifies and holds what it should."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pytest
+import rerun.chunk as rrc
+
+from labanrec import mcapfile
+from labanrec.cli import main
+from labanrec.view import view
+from tests.conftest import RECORDINGS
+
+
+def _rows(path: Path) -> tuple[Counter[str], set[str]]:
+    rows: Counter[str] = Counter()
+    for chunk in rrc.RrdReader(path).stream():
+        rows[chunk.entity_path] += chunk.num_rows
+    return rows, set(rows)
+
+
+def test_rrd_verifies_and_holds_robot_path_joints_and_labels(tmp_path: Path) -> None:
+    out = tmp_path / "view.rrd"
+    sources = [RECORDINGS / "happy.mcap", RECORDINGS / "spoke-like-hesitant.mcap"]
+    assert view(sources, save=out) == out
+    beside = Path(sys.executable).parent / "rerun"  # the CLI that rerun-sdk installs
+    rerun = str(beside) if beside.exists() else shutil.which("rerun")
+    assert rerun is not None
+    check = subprocess.run([rerun, "rrd", "verify", str(out)], capture_output=True, text=True)
+    assert check.returncode == 0, check.stderr
+    rows, entities = _rows(out)
+    for name, source in (("happy", sources[0]), ("spoke-like-hesitant", sources[1])):
+        _, batch = mcapfile.read_joint_states(source)
+        # The robot's links with their meshes, under the file's own entity.
+        for link in range(8):
+            assert f"/{name}/panda/visual_geometries/panda_link{link}/visual_0" in entities
+        # Every joint moves with as many samples as the source has.
+        for j in range(1, 8):
+            assert rows[f"/{name}/joint_transforms/panda_joint{j}"] == len(batch)
+            assert rows[f"/{name}/plots/joints/panda_joint{j}"] == len(batch)
+        for part in ("ee_path", "lines", "waypoints", "summary", "plots/ee_speed"):
+            assert f"/{name}/{part}" in entities
+    # Labels: three movements each, and the Hesitant one's retreats.
+    assert rows["/happy/labels"] == 3
+    assert rows["/spoke-like-hesitant/labels"] > 3
+
+
+def test_cli_refuses_bad_input_and_overwrite(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "v.rrd"
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("nope")
+    assert main(["view", str(RECORDINGS / "angry.mcap"), str(bad), "--save", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith(f"labanrec: error: {bad}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.mcap"]
+    assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(out)]) == 0
+    assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(out)]) == 2
+    assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(tmp_path / "v.mcap")]) == 2
