@@ -529,14 +529,18 @@ def view(files: tuple[Path, ...], save: Path | None, spawn: bool, topic: str, fo
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def demo(output_dir: Path, seed: int, force: bool, quiet: bool) -> None:
     """The main job on the embedded default: record, annotate, retime and replay."""
-    from labanrec.demo import format_demo, run_demo, run_replays, run_retimed_variant
+    from labanrec.demo import format_demo, run_demo, run_replays, run_retimed_variant, write_figures
 
     rows = run_demo(output_dir, seed=seed, force=force, progress=not quiet)
     if not quiet:
         click.echo("retiming shy to sudden ...", err=True)
     retimed = run_retimed_variant(output_dir, force=force)
     replays = run_replays(rows, force=force, progress=not quiet)
+    if not quiet:
+        click.echo("writing the Rerun recording and the overview figure ...", err=True)
+    rrd, png = write_figures(output_dir, rows, retimed, force=force)
     click.echo(format_demo(rows, retimed, replays))
+    click.echo(f"\nopen the run in Rerun: rerun {rrd}\nthe overview figure: {png}")
     ok = all(row.ok for row in rows) and retimed.annotation.passed
     if not ok or not all(r.completed for r in replays):
         sys.exit(1)

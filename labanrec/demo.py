@@ -88,7 +88,7 @@ def run_demo(
         retimed = output_dir / f"{RETIMED_VARIANT[0]}.{RETIMED_VARIANT[1]}.mcap"
         outputs = [default_output(output_dir / f"{n}.mcap") for n in BUILTIN_EXPRESSIONS]
         outputs += [output_dir / f"{n}.replay.mcap" for n in BUILTIN_EXPRESSIONS]
-        for target in [*outputs, retimed]:
+        for target in [*outputs, retimed, output_dir / DEMO_RRD, output_dir / DEMO_PNG]:
             if target.exists():
                 raise OutputExistsError(
                     "exists (use --force to overwrite, or -o for another folder)", path=target
@@ -102,6 +102,24 @@ def run_demo(
         write_annotated(r.path, annotation, default_output(r.path), force=force)
         rows.append(DemoRow(r.path.stem, r, check_recording(r.path), annotation))
     return rows
+
+
+DEMO_RRD = "labanrec-demo.rrd"
+DEMO_PNG = "labanrec-demo.png"
+
+
+def write_figures(output_dir: Path, rows: list[DemoRow], retimed: RetimedRow, *,
+                  force: bool = False) -> tuple[Path, Path]:  # fmt: skip
+    """One .rrd of the run (the six recordings and the retimed variant, for Rerun) and one
+    overview PNG of the six recordings' paths and speed profiles."""
+    from labanrec.plot import plot
+    from labanrec.view import view
+
+    recordings = [row.result.path for row in rows]
+    rrd = view([*recordings, retimed.path], save=Path(output_dir) / DEMO_RRD, force=force)
+    assert rrd is not None
+    png = plot(list(recordings), Path(output_dir) / DEMO_PNG, force=force)
+    return rrd, png
 
 
 RETIMED_VARIANT = ("shy", "sudden")

@@ -2,13 +2,13 @@
 
 For each file, under an entity named after it: the Panda with its meshes (rerun's URDF
 support, from example-robot-data's URDF with the ``package://`` paths resolved) moving
-with the file's joint stream on the shared ``time`` timeline (seconds from each file's
-first sample); the end-effector path (forward kinematics, as the annotator computes it)
-as line segments coloured by speed; the lines A, B, C and the waypoints; time series of
-the seven joints and of the end-effector speed; and the annotator's labels: one text
-log entry per movement and retreat at its time, and a document with every label, its
-measured value, threshold and margin, and the check result. The blueprint puts one
-column per file: the 3D view, the plots and the labels.
+(at up to 100 Hz) with the file's joint stream on the shared ``time`` timeline (seconds
+from each file's first sample); the end-effector path (forward kinematics, as the
+annotator computes it) as line segments coloured by speed; the lines A, B, C and the
+waypoints; time series of the seven joints and of the end-effector speed; and the
+annotator's labels: one text log entry per movement and retreat at its time, and a
+document with every label, its measured value, threshold and margin, and the check
+result. The blueprint puts one column per file: the 3D view, the plots and the labels.
 """
 
 from __future__ import annotations
@@ -29,6 +29,16 @@ from labanrec.errors import InputError, OutputExistsError
 TIMELINE = "time"
 PATH_RATE_HZ = 50.0
 """The end-effector path is drawn from the kinematics grid thinned to this rate."""
+POSE_RATE_HZ = 100.0
+"""The 3D arm moves at this rate at most (the joint plots keep every sample): each pose
+is nine transforms with their frame names, and 1 kHz would make the .rrd ten times larger."""
+
+
+def thinning_step(time_s: np.ndarray, rate_hz: float) -> int:
+    """Every how many samples to keep for at most ``rate_hz`` (1 keeps them all)."""
+    if len(time_s) < 2 or time_s[-1] <= time_s[0]:
+        return 1
+    return max(int(round((len(time_s) - 1) / (time_s[-1] - time_s[0]) / rate_hz)), 1)
 
 
 def _entity_names(paths: Sequence[Path]) -> list[str]:
@@ -65,6 +75,8 @@ def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
                                    static_transform_entity_path=f"{name}/tf_static")  # fmt: skip
     tree.log_urdf_to_recording(rec)
     times = [rr.TimeColumn(TIMELINE, duration=trajectory.time_s)]
+    pose_step = thinning_step(trajectory.time_s, POSE_RATE_HZ)
+    pose_times = [rr.TimeColumn(TIMELINE, duration=trajectory.time_s[::pose_step])]
     arm = list(robot.ARM_JOINT_NAMES)
     for joint in tree.joints():
         if joint.name in arm:
@@ -73,8 +85,9 @@ def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
             values = trajectory.finger_m[:, robot.FINGER_JOINT_NAMES.index(joint.name)]
         else:
             continue
-        columns = joint.compute_transform_columns(values.tolist(), clamp=False)
-        rec.send_columns(f"{name}/joint_transforms/{joint.name}", indexes=times, columns=columns)
+        columns = joint.compute_transform_columns(values[::pose_step].tolist(), clamp=False)
+        rec.send_columns(f"{name}/joint_transforms/{joint.name}", indexes=pose_times,
+                         columns=columns)  # fmt: skip
     for j in range(7):
         rec.send_columns(f"{name}/plots/joints/{arm[j]}", indexes=times,
                          columns=rr.Scalars.columns(scalars=trajectory.q_rad[:, j]))  # fmt: skip
@@ -82,7 +95,7 @@ def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
     grid = [rr.TimeColumn(TIMELINE, duration=kin.time_s)]
     rec.send_columns(f"{name}/plots/ee_speed", indexes=grid,
                      columns=rr.Scalars.columns(scalars=speed))  # fmt: skip
-    step = max(int(round(len(kin.time_s) / max(kin.time_s[-1], 1e-9) / PATH_RATE_HZ)), 1)
+    step = thinning_step(kin.time_s, PATH_RATE_HZ)
     points = kin.position_m[::step]
     segments = np.stack([points[:-1], points[1:]], axis=1)
     rec.log(f"{name}/ee_path", rr.LineStrips3D(segments, colors=_speed_colours(speed[::step][:-1],

@@ -13,7 +13,7 @@ import rerun.chunk as rrc
 
 from labanrec import mcapfile
 from labanrec.cli import main
-from labanrec.view import view
+from labanrec.view import POSE_RATE_HZ, thinning_step, view
 from tests.conftest import RECORDINGS
 
 
@@ -39,9 +39,11 @@ def test_rrd_verifies_and_holds_robot_path_joints_and_labels(tmp_path: Path) -> 
         # The robot's links with their meshes, under the file's own entity.
         for link in range(8):
             assert f"/{name}/panda/visual_geometries/panda_link{link}/visual_0" in entities
-        # Every joint moves with as many samples as the source has.
+        # Every joint series has as many samples as the source; the 3D arm moves at 100 Hz.
+        poses = len(range(0, len(batch), thinning_step(batch.stamps_ns / 1e9, POSE_RATE_HZ)))
+        assert 90 * (batch.stamps_ns[-1] - batch.stamps_ns[0]) / 1e9 < poses < len(batch) / 5
         for j in range(1, 8):
-            assert rows[f"/{name}/joint_transforms/panda_joint{j}"] == len(batch)
+            assert rows[f"/{name}/joint_transforms/panda_joint{j}"] == poses
             assert rows[f"/{name}/plots/joints/panda_joint{j}"] == len(batch)
         for part in ("ee_path", "lines", "waypoints", "summary", "plots/ee_speed"):
             assert f"/{name}/{part}" in entities
@@ -63,3 +65,19 @@ def test_cli_refuses_bad_input_and_overwrite(
     assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(out)]) == 0
     assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(out)]) == 2
     assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(tmp_path / "v.mcap")]) == 2
+
+
+def test_demo_writes_one_rrd_and_one_png(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["demo", "-o", str(tmp_path), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    rrd, png = tmp_path / "labanrec-demo.rrd", tmp_path / "labanrec-demo.png"
+    assert f"rerun {rrd}" in out and str(png) in out
+    _, entities = _rows(rrd)
+    assert {e.split("/")[1] for e in entities if e.count("/") >= 2} >= {
+        "happy", "sad", "angry", "shy", "spoke-like-hesitant", "arc-like-hesitant", "shy_sudden"
+    }  # fmt: skip
+    assert png.stat().st_size > 100_000
+    # A second run without --force refuses before any work, the figures included.
+    assert main(["demo", "-o", str(tmp_path), "--quiet"]) == 2
