@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -81,3 +82,38 @@ def test_demo_writes_one_rrd_and_one_png(
     assert png.stat().st_size > 100_000
     # A second run without --force refuses before any work, the figures included.
     assert main(["demo", "-o", str(tmp_path), "--quiet"]) == 2
+
+
+def _rerun_cli() -> str:
+    beside = Path(sys.executable).parent / "rerun"
+    found = str(beside) if beside.exists() else shutil.which("rerun")
+    assert found is not None
+    return found
+
+
+def test_rerun_reads_a_recording_as_it_is(tmp_path: Path) -> None:
+    """`rerun mcap convert` of a shipped recording: transforms for every moving link from
+    /tf, and (with the package path README gives) the Panda's meshes from /robot_description."""
+    from labanrec import robot
+
+    out = tmp_path / "happy.rrd"
+    env = dict(os.environ, ROS_PACKAGE_PATH=str(robot.model_root().parent.parent))
+    subprocess.run([_rerun_cli(), "mcap", "convert", str(RECORDINGS / "happy.mcap"), "-o",
+                    str(out)], check=True, capture_output=True, env=env)  # fmt: skip
+    tf_messages = mcapfile.summary(RECORDINGS / "happy.mcap")
+    channel = next(c for c in tf_messages.channels.values() if c.topic == "/tf")
+    assert tf_messages.statistics is not None
+    n_tf = tf_messages.statistics.channel_message_counts[channel.id]
+    frames: Counter[str] = Counter()
+    meshes = set()
+    for chunk in rrc.RrdReader(out).stream():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path == "/tf" and "Transform3D:child_frame" in batch.schema.names:
+            for row in batch.column("Transform3D:child_frame").to_pylist():
+                frames.update(row or [])
+        if any(n.startswith(("Asset3D:", "Mesh3D:")) for n in batch.schema.names):
+            meshes.add(chunk.entity_path)
+    moving = [f"panda_link{i}" for i in range(1, 8)] + ["panda_leftfinger", "panda_rightfinger"]
+    assert all(frames[link] == n_tf for link in moving), frames
+    for link in range(8):
+        assert f"/panda/visual_geometries/panda_link{link}/visual_0" in meshes
