@@ -438,12 +438,15 @@ def recover(file: Path, output: Path | None, as_json: bool, force: bool) -> None
     Exit 0 when everything was saved, 1 when something was lost (the report says what).
     """
     import json
+    import re
 
     from labanrec.recover import format_report
     from labanrec.recover import recover as run_recover
 
-    name = file.name.removeprefix(".").removesuffix(".tmp").removesuffix(".mcap")
-    target = output or file.with_name(name.split(".")[0] + ".recovered.mcap")
+    # A killed take's temporary file, .NAME.mcap.XXXXXXXX.tmp, is recovered to NAME.recovered.mcap.
+    temp = re.fullmatch(r"\.(.+)\.mcap\.[0-9a-f]+\.tmp", file.name)
+    stem = temp.group(1) if temp else file.name.removesuffix(".mcap")
+    target = output or file.with_name(f"{stem}.recovered.mcap")
     report = run_recover(file, target, force=force)
     if as_json:
         click.echo(json.dumps(report.as_dict(), indent=2))

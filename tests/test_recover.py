@@ -64,6 +64,8 @@ def test_sigkill_mid_recording_is_recovered(tmp_path: Path) -> None:
     assert not out.exists()
     temps = list(tmp_path.glob(".sad.mcap.*.tmp"))
     assert len(temps) == 1
+    assert main(["recover", str(temps[0])]) == 1  # the file ends without its summary and footer
+    assert (tmp_path / "sad.recovered.mcap").exists()
     report = recover(temps[0], tmp_path / "saved.mcap")
     joints = next(c for c in report.channels.values() if c.topic == "/joint_states")
     assert joints.saved >= 0.99 * round(written_s * 1000)
