@@ -5,10 +5,12 @@ support, from example-robot-data's URDF with the ``package://`` paths resolved) 
 (at up to 100 Hz) with the file's joint stream on the shared ``time`` timeline (seconds
 from each file's first sample); the end-effector path (forward kinematics, as the
 annotator computes it) as line segments coloured by speed; the lines A, B, C and the
-waypoints; time series of the seven joints and of the end-effector speed; and the
-annotator's labels: one text log entry per movement and retreat at its time, and a
-document with every label, its measured value, threshold and margin, and the check
-result. The blueprint puts one column per file: the 3D view, the plots and the labels.
+waypoints; the virtual hand (recordings) or the commanded arm beside the measured one
+(replay logs, ``/joint_command``); time series of the seven joints and of the
+end-effector speed; and the annotator's labels: one text log entry per movement and
+retreat at its time, and a document with every label, its measured value, threshold and
+margin, and the check result. The blueprint puts one column per file: the 3D view, the
+plots and the labels.
 """
 
 from __future__ import annotations
@@ -59,9 +61,62 @@ def _speed_colours(speed_m_s: np.ndarray, peak_m_s: float) -> np.ndarray:
     return (slow + u * (fast - slow)).astype(np.uint8)
 
 
-def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
+COMMAND_TOPIC = "/joint_command"
+HAND_TOPIC = "/virtual_hand/pose"
+
+
+def _topics(path: Path) -> set[str]:
+    from labanrec import mcapfile
+
+    return {c.topic for c in mcapfile.summary(path).channels.values()}
+
+
+def _hand_positions(path: Path, t0_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    """(log time s from ``t0_ns``, position m) of the virtual hand's poses."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from labanrec.mcapfile import _READ_ERRORS, _read_failure
+
+    times, points = [], []
+    try:
+        with open(path, "rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            for _, _, message, pose in reader.iter_decoded_messages(topics=[HAND_TOPIC]):
+                p = pose.pose.position
+                times.append((message.log_time - t0_ns) / 1e9)
+                points.append((p.x, p.y, p.z))
+    except _READ_ERRORS as exc:
+        raise _read_failure(path, exc) from None
+    return np.asarray(times), np.asarray(points).reshape(-1, 3)
+
+
+def _log_robot(rec: Any, urdf: Path, prefix: str, time_s: np.ndarray, q_rad: np.ndarray,
+               finger_m: np.ndarray) -> None:  # fmt: skip
+    """The Panda's meshes under ``prefix``, moving with the joint samples (at 100 Hz)."""
     import rerun as rr
     from rerun.urdf import UrdfTree
+
+    tree = UrdfTree.from_file_path(urdf, entity_path_prefix=prefix, frame_prefix=f"{prefix}/",
+                                   static_transform_entity_path=f"{prefix}/tf_static")  # fmt: skip
+    tree.log_urdf_to_recording(rec)
+    step = thinning_step(time_s, POSE_RATE_HZ)
+    times = [rr.TimeColumn(TIMELINE, duration=time_s[::step])]
+    arm = list(robot.ARM_JOINT_NAMES)
+    for joint in tree.joints():
+        if joint.name in arm:
+            values = q_rad[:, arm.index(joint.name)]
+        elif joint.name in robot.FINGER_JOINT_NAMES and finger_m.shape[1] == 2:
+            values = finger_m[:, robot.FINGER_JOINT_NAMES.index(joint.name)]
+        else:
+            continue
+        columns = joint.compute_transform_columns(values[::step].tolist(), clamp=False)
+        rec.send_columns(f"{prefix}/joint_transforms/{joint.name}", indexes=times,
+                         columns=columns)  # fmt: skip
+
+
+def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
+    import rerun as rr
 
     from labanrec import descriptors, mcapfile
     from labanrec.annotate import annotate
@@ -70,24 +125,24 @@ def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
     trajectory = load_trajectory(path, topic=topic)
     annotation = annotate(path, topic=topic)
     kin = descriptors.kinematics(trajectory)
-    tree = UrdfTree.from_file_path(urdf, entity_path_prefix=name,
-                                   frame_prefix=f"{name}/",
-                                   static_transform_entity_path=f"{name}/tf_static")  # fmt: skip
-    tree.log_urdf_to_recording(rec)
+    _log_robot(rec, urdf, name, trajectory.time_s, trajectory.q_rad, trajectory.finger_m)
     times = [rr.TimeColumn(TIMELINE, duration=trajectory.time_s)]
-    pose_step = thinning_step(trajectory.time_s, POSE_RATE_HZ)
-    pose_times = [rr.TimeColumn(TIMELINE, duration=trajectory.time_s[::pose_step])]
     arm = list(robot.ARM_JOINT_NAMES)
-    for joint in tree.joints():
-        if joint.name in arm:
-            values = trajectory.q_rad[:, arm.index(joint.name)]
-        elif joint.name in robot.FINGER_JOINT_NAMES and trajectory.finger_m.shape[1] == 2:
-            values = trajectory.finger_m[:, robot.FINGER_JOINT_NAMES.index(joint.name)]
-        else:
-            continue
-        columns = joint.compute_transform_columns(values[::pose_step].tolist(), clamp=False)
-        rec.send_columns(f"{name}/joint_transforms/{joint.name}", indexes=pose_times,
-                         columns=columns)  # fmt: skip
+    topics = _topics(path)
+    if COMMAND_TOPIC in topics:  # a replay log: the commanded arm beside the measured one
+        command = load_trajectory(path, topic=COMMAND_TOPIC)
+        _log_robot(rec, urdf, f"{name}_command", command.time_s, command.q_rad, command.finger_m)
+        for j in range(7):
+            rec.send_columns(f"{name}/plots/joints/command_{arm[j]}", indexes=[rr.TimeColumn(
+                TIMELINE, duration=command.time_s)],
+                columns=rr.Scalars.columns(scalars=command.q_rad[:, j]))  # fmt: skip
+    if HAND_TOPIC in topics:  # a recording: the virtual hand that dragged the arm
+        hand_s, hand_m = _hand_positions(path, trajectory.t0_ns)
+        if len(hand_s):
+            columns = rr.Points3D.columns(positions=hand_m, radii=[0.02] * len(hand_s),
+                                          colors=[[230, 120, 20]] * len(hand_s))  # fmt: skip
+            hand_times = [rr.TimeColumn(TIMELINE, duration=hand_s)]
+            rec.send_columns(f"{name}/virtual_hand", indexes=hand_times, columns=columns)
     for j in range(7):
         rec.send_columns(f"{name}/plots/joints/{arm[j]}", indexes=times,
                          columns=rr.Scalars.columns(scalars=trajectory.q_rad[:, j]))  # fmt: skip
@@ -141,7 +196,9 @@ def blueprint(names: Sequence[str]) -> Any:
 
     columns = [
         rrb.Vertical(
-            rrb.Spatial3DView(name=name, origin="/", contents=[f"/{name}/**"]),
+            rrb.Spatial3DView(
+                name=name, origin="/", contents=[f"/{name}/**", f"/{name}_command/**"]
+            ),
             rrb.TimeSeriesView(name=f"{name} joints (rad)", origin=f"/{name}/plots/joints"),
             rrb.TimeSeriesView(name=f"{name} speed (m/s)", origin=f"/{name}/plots/ee_speed"),
             rrb.Horizontal(

@@ -117,3 +117,24 @@ def test_rerun_reads_a_recording_as_it_is(tmp_path: Path) -> None:
     assert all(frames[link] == n_tf for link in moving), frames
     for link in range(8):
         assert f"/panda/visual_geometries/panda_link{link}/visual_0" in meshes
+
+
+def test_replay_log_shows_commanded_beside_measured_and_recording_the_hand(
+    tmp_path: Path,
+) -> None:
+    from labanrec.replay import replay
+
+    log = tmp_path / "happy.replay.mcap"
+    replay(RECORDINGS / "happy.mcap", log)
+    out = tmp_path / "v.rrd"
+    view([RECORDINGS / "happy.mcap", log], save=out)
+    rows, entities = _rows(out)
+    _, command = mcapfile.read_joint_states(log, topic="/joint_command")
+    assert rows["/happy_replay/plots/joints/command_panda_joint1"] == len(command)
+    assert rows["/happy_replay_command/joint_transforms/panda_joint4"] > 0
+    assert "/happy_replay_command/panda/visual_geometries/panda_link4/visual_0" in entities
+    summary = mcapfile.summary(RECORDINGS / "happy.mcap")
+    hand = next(c.id for c in summary.channels.values() if c.topic == "/virtual_hand/pose")
+    assert summary.statistics is not None
+    assert rows["/happy/virtual_hand"] == summary.statistics.channel_message_counts[hand]
+    assert "/happy_command/panda" not in entities  # a recording has no commanded arm
