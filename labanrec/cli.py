@@ -81,6 +81,12 @@ def cli(debug: bool) -> None:
     "--interactive", is_flag=True, help="Teach by hand in MuJoCo's viewer (needs a display)."
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--rerun", "live", is_flag=True, help="Stream the take live to a Rerun viewer.")
+@click.option(
+    "--rerun-save",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the live stream to this .rrd as it goes.",
+)
 def record(
     expression: str,
     output: Path | None,
@@ -89,6 +95,8 @@ def record(
     force: bool,
     interactive: bool,
     quiet: bool,
+    live: bool,
+    rerun_save: Path | None,
 ) -> None:
     """Record a simulated kinesthetic teaching session of EXPRESSION.
 
@@ -115,11 +123,21 @@ def record(
 
         result = record_interactive(config)
     else:
+        viewer = None
+        if live or rerun_save is not None:
+            from labanrec.view import LiveView
+
+            viewer = LiveView(chosen.name, chosen.waypoints_m, save=rerun_save,
+                              spawn=live, force=force)  # fmt: skip
         try:
             result = run_record(
-                config, progress=_progress_printer(f"record {chosen.name}", not quiet)
+                config,
+                progress=_progress_printer(f"record {chosen.name}", not quiet),
+                on_block=None if viewer is None else viewer.block,
             )
         except RecordingInterrupted as stop:
+            if viewer is not None:
+                viewer.close()
             r = stop.result
             click.echo("", err=True)
             click.echo(
@@ -128,6 +146,14 @@ def record(
                 err=True,
             )
             sys.exit(EXIT_INTERRUPTED)
+        except BaseException:
+            if viewer is not None:
+                viewer.close(keep=False)
+            raise
+        if viewer is not None:
+            saved = viewer.close()
+            if saved is not None:
+                click.echo(f"wrote {saved}: the live stream, open it with `rerun {saved}`")
     pace = "" if interactive else f", {result.real_time_factor:.0f}x real time"
     click.echo(f"wrote {result.path}: {result.duration_s:.2f} s, {result.messages} messages{pace}")
 

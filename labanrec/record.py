@@ -447,6 +447,7 @@ def record(
     *,
     progress: Callable[[float, float], None] | None = None,
     session: TeachingSession | None = None,
+    on_block: Callable[[SimBlock], None] | None = None,
 ) -> RecordResult:
     """Run a headless teaching session and write it to ``config.output``.
 
@@ -454,6 +455,8 @@ def record(
         config: What to record.
         progress: Called with (simulated seconds done, total) after each block.
         session: A prepared session (a fresh one is made when None).
+        on_block: Called with each simulated block once it is in the file (for a live
+            viewer: ``labanrec record --rerun``).
 
     Returns:
         What was written. ``completed`` is False when a KeyboardInterrupt stopped the
@@ -483,12 +486,14 @@ def record(
             for block in session.run():
                 blocks.block(block, step0)
                 step0 += len(block)
-                # Each block reaches the file at once, and the disk every second: a
+                # Each block reaches the file at once, and the disk every 2 s: a
                 # killed take is recoverable up to its last block (labanrec recover).
                 now = time.perf_counter()
                 writer.flush(sync=now - synced > SYNC_EVERY_S)
                 if now - synced > SYNC_EVERY_S:
                     synced = now
+                if on_block is not None:
+                    on_block(block)
                 if progress is not None:
                     progress(blocks.recorded_s, session.duration_s)
             completed = True

@@ -91,15 +91,21 @@ def _hand_positions(path: Path, t0_ns: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(times), np.asarray(points).reshape(-1, 3)
 
 
-def _log_robot(rec: Any, urdf: Path, prefix: str, time_s: np.ndarray, q_rad: np.ndarray,
-               finger_m: np.ndarray) -> None:  # fmt: skip
-    """The Panda's meshes under ``prefix``, moving with the joint samples (at 100 Hz)."""
-    import rerun as rr
+def _robot_tree(rec: Any, urdf: Path, prefix: str) -> Any:
+    """Log the Panda's meshes and fixed transforms under ``prefix``; return its UrdfTree."""
     from rerun.urdf import UrdfTree
 
     tree = UrdfTree.from_file_path(urdf, entity_path_prefix=prefix, frame_prefix=f"{prefix}/",
                                    static_transform_entity_path=f"{prefix}/tf_static")  # fmt: skip
     tree.log_urdf_to_recording(rec)
+    return tree
+
+
+def _log_motion(rec: Any, tree: Any, prefix: str, time_s: np.ndarray, q_rad: np.ndarray,
+                finger_m: np.ndarray) -> None:  # fmt: skip
+    """The arm's joint transforms for the samples (thinned to :data:`POSE_RATE_HZ`)."""
+    import rerun as rr
+
     step = thinning_step(time_s, POSE_RATE_HZ)
     times = [rr.TimeColumn(TIMELINE, duration=time_s[::step])]
     arm = list(robot.ARM_JOINT_NAMES)
@@ -113,6 +119,86 @@ def _log_robot(rec: Any, urdf: Path, prefix: str, time_s: np.ndarray, q_rad: np.
         columns = joint.compute_transform_columns(values[::step].tolist(), clamp=False)
         rec.send_columns(f"{prefix}/joint_transforms/{joint.name}", indexes=times,
                          columns=columns)  # fmt: skip
+
+
+def _log_robot(rec: Any, urdf: Path, prefix: str, time_s: np.ndarray, q_rad: np.ndarray,
+               finger_m: np.ndarray) -> None:  # fmt: skip
+    """The Panda's meshes under ``prefix``, moving with the joint samples (at 100 Hz)."""
+    _log_motion(rec, _robot_tree(rec, urdf, prefix), prefix, time_s, q_rad, finger_m)
+
+
+def _log_scene(rec: Any, name: str, waypoints_m: np.ndarray | None) -> None:
+    """The lines A, B, C and the waypoints (static)."""
+    import rerun as rr
+
+    lines = {k: (line.start_m, line.end_m) for k, line in workspace.LINES.items()}
+    rec.log(f"{name}/lines", rr.LineStrips3D([np.array(v) for v in lines.values()],
+            colors=[line.rgba[:3] for line in workspace.LINES.values()], radii=0.006,
+            labels=list(lines)), static=True)  # fmt: skip
+    if waypoints_m is not None and len(waypoints_m):
+        rec.log(f"{name}/waypoints", rr.Points3D(waypoints_m, radii=0.015,
+                colors=[20, 20, 20]), static=True)  # fmt: skip
+
+
+class LiveView:
+    """A take streamed to Rerun as it is simulated (``labanrec record --rerun``).
+
+    Each block the recorder hands over (:class:`labanrec.session.SimBlock`) is logged at
+    once: the arm's pose (100 Hz), the virtual hand, the joint series. ``save`` writes an
+    .rrd as it goes (a temporary file renamed by :meth:`close`); ``spawn`` opens a viewer.
+    """
+
+    def __init__(self, name: str, waypoints_m: np.ndarray | None, *, save: Path | None = None,
+                 spawn: bool = False, force: bool = False) -> None:  # fmt: skip
+        import rerun as rr
+
+        if save is not None and save.suffix != ".rrd":
+            raise InputError("a Rerun recording is written as .rrd: name it so", path=save)
+        if save is not None and save.exists() and not force:
+            raise OutputExistsError("exists; pass --force to overwrite it", path=save)
+        self._name = re.sub(r"[^A-Za-z0-9_-]+", "_", name) or "take"
+        self._save = save
+        self._rec = rr.RecordingStream("labanrec_live")
+        self._temp: Path | None = None
+        if save is not None:
+            self._temp = save.with_name(f".{save.name}.{secrets.token_hex(4)}.tmp")
+            self._rec.save(self._temp)
+        if spawn:
+            self._rec.spawn(connect=save is None)
+        with tempfile.TemporaryDirectory() as folder:
+            urdf = Path(folder) / "panda.urdf"
+            urdf.write_text(robot.resolve_package_paths(robot.urdf_text()))
+            self._tree = _robot_tree(self._rec, urdf, self._name)
+        _log_scene(self._rec, self._name, waypoints_m)
+
+    def block(self, block: Any) -> None:
+        """Log one simulated block."""
+        import rerun as rr
+
+        q = np.asarray(block.q_rad)
+        _log_motion(self._rec, self._tree, self._name, block.time_s, q[:, :7], q[:, 7:9])
+        times = [rr.TimeColumn(TIMELINE, duration=block.time_s)]
+        for j, joint in enumerate(robot.ARM_JOINT_NAMES):
+            self._rec.send_columns(f"{self._name}/plots/joints/{joint}", indexes=times,
+                                   columns=rr.Scalars.columns(scalars=q[:, j]))  # fmt: skip
+        step = thinning_step(block.time_s, POSE_RATE_HZ)
+        hand = np.asarray(block.hand_m)[::step]
+        columns = rr.Points3D.columns(positions=hand, radii=[0.02] * len(hand),
+                                      colors=[[230, 120, 20]] * len(hand))  # fmt: skip
+        hand_times = [rr.TimeColumn(TIMELINE, duration=block.time_s[::step])]
+        self._rec.send_columns(f"{self._name}/virtual_hand", indexes=hand_times, columns=columns)
+
+    def close(self, *, keep: bool = True) -> Path | None:
+        """Finish the stream; the .rrd is moved into place when ``keep`` (else removed)."""
+        self._rec.flush()
+        self._rec.disconnect()
+        if self._temp is None or self._save is None:
+            return None
+        if keep:
+            os.replace(self._temp, self._save)
+            return self._save
+        self._temp.unlink(missing_ok=True)
+        return None
 
 
 def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
@@ -155,19 +241,15 @@ def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
     segments = np.stack([points[:-1], points[1:]], axis=1)
     rec.log(f"{name}/ee_path", rr.LineStrips3D(segments, colors=_speed_colours(speed[::step][:-1],
             float(np.max(speed))), radii=0.003), static=True)  # fmt: skip
-    lines = {k: (line.start_m, line.end_m) for k, line in workspace.LINES.items()}
-    rec.log(f"{name}/lines", rr.LineStrips3D([np.array(v) for v in lines.values()],
-            colors=[line.rgba[:3] for line in workspace.LINES.values()], radii=0.006,
-            labels=list(lines)), static=True)  # fmt: skip
     session = mcapfile.read_metadata(path).get("labanrec.session") or {}
     wp = session.get("waypoints") if isinstance(session, dict) else None
+    waypoints = None
     if isinstance(wp, dict):
         try:
             waypoints = np.asarray(wp.get("positions_m"), dtype=np.float64).reshape(-1, 3)
-            rec.log(f"{name}/waypoints", rr.Points3D(waypoints, radii=0.015,
-                    colors=[20, 20, 20]), static=True)  # fmt: skip
         except (TypeError, ValueError):
-            pass
+            waypoints = None
+    _log_scene(rec, name, waypoints)
     for m in annotation.movements:
         rec.set_time(TIMELINE, duration=m.start_s)
         rec.log(f"{name}/labels", rr.TextLog(

@@ -138,3 +138,21 @@ def test_replay_log_shows_commanded_beside_measured_and_recording_the_hand(
     assert summary.statistics is not None
     assert rows["/happy/virtual_hand"] == summary.statistics.channel_message_counts[hand]
     assert "/happy_command/panda" not in entities  # a recording has no commanded arm
+
+
+def test_record_streams_the_take_to_an_rrd_as_it_goes(tmp_path: Path) -> None:
+    take, live = tmp_path / "happy.mcap", tmp_path / "live.rrd"
+    assert main(["record", "happy", "-o", str(take), "--rerun-save", str(live), "--quiet"]) == 0
+    rows, entities = _rows(live)
+    _, batch = mcapfile.read_joint_states(take)
+    steps = round((batch.stamps_ns[-1] - batch.stamps_ns[0]) / 1e6) + 1  # the 1 kHz physics
+    assert rows["/happy/plots/joints/panda_joint1"] == steps
+    assert 0.09 * steps < rows["/happy/joint_transforms/panda_joint1"] < 0.2 * steps
+    assert rows["/happy/virtual_hand"] == rows["/happy/joint_transforms/panda_joint1"]
+    assert "/happy/panda/visual_geometries/panda_link3/visual_0" in entities
+    assert {"/happy/lines", "/happy/waypoints"} <= entities
+    # A bad --rerun-save is refused before anything is recorded.
+    other = tmp_path / "other.mcap"
+    bad = ["record", "happy", "-o", str(other), "--rerun-save", str(tmp_path / "x.txt")]
+    assert main([*bad, "--quiet"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["happy.mcap", "live.rrd"]
