@@ -383,6 +383,12 @@ def retime(
 @click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--rerun", "live", is_flag=True, help="Stream the replay live to a Rerun viewer.")
+@click.option(
+    "--rerun-save",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the live stream to this .rrd as it goes.",
+)
 def replay(
     file: Path,
     output: Path | None,
@@ -399,6 +405,8 @@ def replay(
     topic: str,
     force: bool,
     quiet: bool,
+    live: bool,
+    rerun_save: Path | None,
 ) -> None:
     """Move to FILE's start pose and play it back on the simulated Panda; log what it did.
 
@@ -424,8 +432,29 @@ def replay(
         dry_run=dry_run,
     )  # fmt: skip
     target = None if dry_run else (output or file.with_name(f"{file.stem}.replay.mcap"))
-    result = run_replay(file, target, options, topic=topic, force=force,
-                        progress=_progress_printer(f"replay {file.stem}", not quiet))  # fmt: skip
+    viewer = None
+    if (live or rerun_save is not None) and not dry_run:
+        from labanrec.retime_file import read_waypoints
+        from labanrec.view import LiveView
+
+        viewer = LiveView(file.stem, read_waypoints(file)[0], save=rerun_save, spawn=live,
+                          force=force, commanded=True)  # fmt: skip
+    try:
+        result = run_replay(file, target, options, topic=topic, force=force,
+                            progress=_progress_printer(f"replay {file.stem}", not quiet),
+                            on_chunk=None if viewer is None else viewer.replay_chunk)  # fmt: skip
+    except InputError:
+        if viewer is not None:
+            viewer.close(keep=False)
+        raise
+    except BaseException:  # a refusal or a safety stop: keep what was streamed
+        if viewer is not None:
+            viewer.close()
+        raise
+    if viewer is not None:
+        saved = viewer.close()
+        if saved is not None:
+            click.echo(f"wrote {saved}: the live stream, open it with `rerun {saved}`")
     if dry_run:
         click.echo(f"preflight ok; move to start planned: {result.phases[0].end_s:.2f} s")
         return

@@ -433,8 +433,13 @@ class _Sim:
         tolerance: float | None,
         progress: Callable[[int], None] | None = None,
         monitor: bool = True,
+        on_chunk: Callable[[FloatArray, FloatArray, FloatArray], None] | None = None,
     ) -> str:
-        """Track a command; returns "" or the reason for a safety stop."""
+        """Track a command; returns "" or the reason for a safety stop.
+
+        ``on_chunk`` gets (time s, measured q (k, 9), commanded q (k, 7)) every 500 steps
+        and at the end (a live viewer: ``labanrec replay --rerun``).
+        """
         model, data = self.model, self.data
         n = len(q_cmd)
         q = np.empty((n, 9))
@@ -449,6 +454,7 @@ class _Sim:
         step = mujoco.mj_step
         reason = ""
         done = n
+        sent = 0
         for i in range(n):
             spring[:] = q_cmd[i]
             ctrl[:] = torque[i]
@@ -475,8 +481,15 @@ class _Sim:
                     reason = f"velocity limit reached at t = {(self.steps + i + 1) * DT_S:.3f} s"
                     done = i + 1
                     break
-            if progress is not None and i % 500 == 0:
-                progress(self.steps + i)
+            if i % 500 == 0:
+                if progress is not None:
+                    progress(self.steps + i)
+                if on_chunk is not None and i > sent:
+                    on_chunk((self.steps + np.arange(sent, i) + 1) * DT_S, q[sent:i], q_cmd[sent:i])
+                    sent = i
+        if on_chunk is not None and done > sent:
+            on_chunk((self.steps + np.arange(sent, done) + 1) * DT_S, q[sent:done],
+                     q_cmd[sent:done])  # fmt: skip
         self._log(q[:done], dq[:done], act[:done], q_cmd[:done], dq_cmd[:done], torque[:done])
         return reason
 
@@ -553,8 +566,11 @@ def replay_trajectory(
     *,
     waypoints_m: FloatArray | None = None,
     progress: Callable[[float, float], None] | None = None,
+    on_chunk: Callable[[FloatArray, FloatArray, FloatArray], None] | None = None,
 ) -> ReplayResult:
     """Preflight, move to start, play back, and (optionally) loop and return home.
+
+    ``on_chunk`` streams what is simulated as it goes (see :meth:`_Sim.run`).
 
     Raises:
         PreflightFailed: the log exceeds the limits (nothing is simulated).
@@ -643,7 +659,8 @@ def replay_trajectory(
         else:
             ff = feed_forward(q_cmd, dq_cmd, ddq_cmd, command.finger_m)
         report = None if progress is None else (lambda i: progress(i * DT_S, total))
-        reason = sim.run(q_cmd, dq_cmd, ff, tolerance if tolerance else 0.5, report)
+        reason = sim.run(q_cmd, dq_cmd, ff, tolerance if tolerance else 0.5, report,
+                         on_chunk=on_chunk)  # fmt: skip
         phases.append(Phase(name, start, sim.steps * DT_S))
         if reason:
             sim.stop()
@@ -680,6 +697,7 @@ def replay(
     topic: str = "/joint_states",
     force: bool = False,
     progress: Callable[[float, float], None] | None = None,
+    on_chunk: Callable[[FloatArray, FloatArray, FloatArray], None] | None = None,
 ) -> ReplayResult:
     """Replay a recording and write the replay log (``labanrec replay``).
 
@@ -696,7 +714,8 @@ def replay(
         check_derived_output(source, target, force=force)
     trajectory = load_trajectory(source, topic=topic)
     waypoints, _ = read_waypoints(source)
-    result = replay_trajectory(trajectory, options, waypoints_m=waypoints, progress=progress)
+    result = replay_trajectory(trajectory, options, waypoints_m=waypoints, progress=progress,
+                               on_chunk=on_chunk)  # fmt: skip
     if target is not None and not options.dry_run:
         write_replay_log(source, target, options, result, force=force)
     return result

@@ -141,15 +141,17 @@ def _log_scene(rec: Any, name: str, waypoints_m: np.ndarray | None) -> None:
 
 
 class LiveView:
-    """A take streamed to Rerun as it is simulated (``labanrec record --rerun``).
+    """A take or a replay streamed to Rerun as it is simulated (``--rerun``).
 
     Each block the recorder hands over (:class:`labanrec.session.SimBlock`) is logged at
-    once: the arm's pose (100 Hz), the virtual hand, the joint series. ``save`` writes an
+    once: the arm's pose (100 Hz), the virtual hand, the joint series; a replay's chunks
+    (:meth:`replay_chunk`) log the measured arm beside the commanded one. ``save`` writes an
     .rrd as it goes (a temporary file renamed by :meth:`close`); ``spawn`` opens a viewer.
     """
 
-    def __init__(self, name: str, waypoints_m: np.ndarray | None, *, save: Path | None = None,
-                 spawn: bool = False, force: bool = False) -> None:  # fmt: skip
+    def __init__(self, name: str, waypoints_m: np.ndarray | None, *,
+                 save: Path | None = None, spawn: bool = False, force: bool = False,
+                 commanded: bool = False) -> None:  # fmt: skip
         import rerun as rr
 
         if save is not None and save.suffix != ".rrd":
@@ -169,7 +171,24 @@ class LiveView:
             urdf = Path(folder) / "panda.urdf"
             urdf.write_text(robot.resolve_package_paths(robot.urdf_text()))
             self._tree = _robot_tree(self._rec, urdf, self._name)
+            self._command_tree = (
+                _robot_tree(self._rec, urdf, f"{self._name}_command") if commanded else None
+            )
         _log_scene(self._rec, self._name, waypoints_m)
+
+    def replay_chunk(self, time_s: np.ndarray, q_rad: np.ndarray, q_cmd_rad: np.ndarray) -> None:
+        """Log a stretch of a replay: the measured arm (9 joints), the commanded one (7)."""
+        import rerun as rr
+
+        _log_motion(self._rec, self._tree, self._name, time_s, q_rad[:, :7], q_rad[:, 7:9])
+        if self._command_tree is not None:
+            _log_motion(self._rec, self._command_tree, f"{self._name}_command", time_s,
+                        q_cmd_rad, np.zeros((len(time_s), 0)))  # fmt: skip
+        times = [rr.TimeColumn(TIMELINE, duration=time_s)]
+        for j, joint in enumerate(robot.ARM_JOINT_NAMES):
+            for kind, values in (("", q_rad[:, j]), ("command_", q_cmd_rad[:, j])):
+                self._rec.send_columns(f"{self._name}/plots/joints/{kind}{joint}", indexes=times,
+                                       columns=rr.Scalars.columns(scalars=values))  # fmt: skip
 
     def block(self, block: Any) -> None:
         """Log one simulated block."""

@@ -156,3 +156,22 @@ def test_record_streams_the_take_to_an_rrd_as_it_goes(tmp_path: Path) -> None:
     bad = ["record", "happy", "-o", str(other), "--rerun-save", str(tmp_path / "x.txt")]
     assert main([*bad, "--quiet"]) == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["happy.mcap", "live.rrd"]
+
+
+def test_replay_streams_measured_and_commanded_as_it_goes(tmp_path: Path) -> None:
+    log, live = tmp_path / "sad.replay.mcap", tmp_path / "live.rrd"
+    argv = ["replay", str(RECORDINGS / "sad.mcap"), "-o", str(log), "--quiet"]
+    assert main([*argv, "--rerun-save", str(live)]) == 0
+    rows, entities = _rows(live)
+    _, measured = mcapfile.read_joint_states(log)
+    # Every simulated step (move to start and playback) reached the stream.
+    assert rows["/sad/plots/joints/panda_joint3"] == len(measured)
+    assert rows["/sad/plots/joints/command_panda_joint3"] == len(measured)
+    assert rows["/sad_command/joint_transforms/panda_joint3"] > len(measured) / 20
+    assert "/sad_command/panda/visual_geometries/panda_link3/visual_0" in entities
+    # Refused input leaves no stream behind.
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("x")
+    assert main(["replay", str(bad), "-o", str(tmp_path / "o.mcap"), "--rerun-save",
+                 str(tmp_path / "b.rrd"), "--quiet"]) == 2  # fmt: skip
+    assert not (tmp_path / "b.rrd").exists() and not list(tmp_path.glob(".*.tmp"))
