@@ -6,11 +6,12 @@ support, from example-robot-data's URDF with the ``package://`` paths resolved) 
 from each file's first sample); the end-effector path (forward kinematics, as the
 annotator computes it) as line segments coloured by speed; the lines A, B, C and the
 waypoints; the virtual hand (recordings) or the commanded arm beside the measured one
-(replay logs, ``/joint_command``); time series of the seven joints and of the
-end-effector speed; and the annotator's labels: one text log entry per movement and
-retreat at its time, and a document with every label, its measured value, threshold and
-margin, and the check result. The blueprint puts one column per file: the 3D view, the
-plots and the labels.
+(replay logs, ``/joint_command``); time series of the seven joints, the end-effector
+speed and the descriptors behind the labels; and the annotator's labels: one text log
+entry per movement and retreat at its time, and a document with every label, its
+measured value, threshold and margin, and the check result. The blueprint puts one
+column per file: the 3D view, the plots and the labels. :class:`LiveView` streams a
+take or a replay as it is simulated (``--rerun``).
 """
 
 from __future__ import annotations
@@ -255,6 +256,17 @@ def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
     grid = [rr.TimeColumn(TIMELINE, duration=kin.time_s)]
     rec.send_columns(f"{name}/plots/ee_speed", indexes=grid,
                      columns=rr.Scalars.columns(scalars=speed))  # fmt: skip
+    # The descriptors behind the Laban labels (see labanrec.descriptors), over time.
+    tilt_deg = np.degrees(np.arccos(np.clip(-kin.tool_axis[:, 2], -1.0, 1.0)))
+    for series, values in (
+        ("acceleration_m_s2", np.linalg.norm(kin.acceleration_m_s2, axis=1)),  # Time effort
+        ("jerk_m_s3", np.linalg.norm(kin.jerk_m_s3, axis=1)),  # Flow effort, LDLJ
+        ("tool_axis_from_down_deg", tilt_deg),  # Shape Form posture
+        ("reach_ratio", kin.reach_ratio),
+        ("chain_straightness", kin.chain_straightness),
+    ):
+        rec.send_columns(f"{name}/plots/descriptors/{series}", indexes=grid,
+                         columns=rr.Scalars.columns(scalars=values))  # fmt: skip
     step = thinning_step(kin.time_s, PATH_RATE_HZ)
     points = kin.position_m[::step]
     segments = np.stack([points[:-1], points[1:]], axis=1)
@@ -302,11 +314,12 @@ def blueprint(names: Sequence[str]) -> Any:
             ),
             rrb.TimeSeriesView(name=f"{name} joints (rad)", origin=f"/{name}/plots/joints"),
             rrb.TimeSeriesView(name=f"{name} speed (m/s)", origin=f"/{name}/plots/ee_speed"),
+            rrb.TimeSeriesView(name=f"{name} descriptors", origin=f"/{name}/plots/descriptors"),
             rrb.Horizontal(
                 rrb.TextLogView(name=f"{name} labels", origin=f"/{name}/labels"),
                 rrb.TextDocumentView(name=f"{name} summary", origin=f"/{name}/summary"),
             ),
-            row_shares=[3, 1, 1, 1.5],
+            row_shares=[3, 1, 1, 1, 1.5],
         )
         for name in names
     ]

@@ -46,7 +46,8 @@ def test_rrd_verifies_and_holds_robot_path_joints_and_labels(tmp_path: Path) -> 
         for j in range(1, 8):
             assert rows[f"/{name}/joint_transforms/panda_joint{j}"] == poses
             assert rows[f"/{name}/plots/joints/panda_joint{j}"] == len(batch)
-        for part in ("ee_path", "lines", "waypoints", "summary", "plots/ee_speed"):
+        for part in ("ee_path", "lines", "waypoints", "summary", "plots/ee_speed",
+                     "plots/descriptors/jerk_m_s3", "plots/descriptors/reach_ratio"):  # fmt: skip
             assert f"/{name}/{part}" in entities
     # Labels: three movements each, and the Hesitant one's retreats.
     assert rows["/happy/labels"] == 3
