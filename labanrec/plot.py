@@ -2,10 +2,9 @@
 
 One column per file, three panels each: the end-effector path seen from above (x-y)
 and from the side (y-z, looking at the robot from the front), coloured by speed, with
-the lines A, B and C and the waypoints (from the file's ``labanrec.session`` metadata,
-else the standard lines); and the
-end-effector speed against time with the movements shaded and the retreats marked.
-Everything comes from forward kinematics of the joint stream (the annotator's
+the lines A, B and C and the waypoints (from the file's ``labanrec.session`` metadata);
+and the end-effector speed against time with the movements shaded and the retreats
+marked. Everything comes from forward kinematics of the joint stream (the annotator's
 :func:`labanrec.descriptors.kinematics`) and the annotator's movements and retreats.
 """
 
@@ -47,8 +46,9 @@ class PlotData:
 
 def plot_data(path: str | Path, topic: str = "/joint_states") -> PlotData:
     """Measure what the figure shows for one file (raises InputError on unusable input)."""
-    from labanrec import descriptors, mcapfile
+    from labanrec import descriptors
     from labanrec.annotate import annotate
+    from labanrec.retime_file import read_waypoints
     from labanrec.trajectory import load_trajectory
 
     path = Path(path)
@@ -57,16 +57,7 @@ def plot_data(path: str | Path, topic: str = "/joint_states") -> PlotData:
     lines: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
         name: (tuple(line.start_m), tuple(line.end_m)) for name, line in workspace.LINES.items()
     }
-    waypoints = np.zeros((0, 3))
-    session = mcapfile.read_metadata(path).get("labanrec.session") or {}
-    wp = session.get("waypoints") if isinstance(session, dict) else None
-    if isinstance(wp, dict):
-        try:
-            waypoints = np.asarray(wp.get("positions_m"), dtype=np.float64).reshape(-1, 3)
-            stored = wp.get("lines") or {}
-            lines = {str(k): (tuple(v["start_m"]), tuple(v["end_m"])) for k, v in stored.items()}
-        except (TypeError, ValueError, KeyError):
-            waypoints = np.zeros((0, 3))
+    waypoints, _ = read_waypoints(path)
     title = path.name
     if annotation.expected:
         title += f" ({annotation.expected})"
@@ -77,7 +68,7 @@ def plot_data(path: str | Path, topic: str = "/joint_states") -> PlotData:
         position_m=kin.position_m,
         speed_m_s=np.linalg.norm(kin.velocity_m_s, axis=1),
         lines=lines,
-        waypoints_m=waypoints,
+        waypoints_m=np.zeros((0, 3)) if waypoints is None else waypoints,
         movements=tuple((m.label, m.start_s, m.end_s) for m in annotation.movements),
         retreats=tuple(
             (r["start_s"], r["end_s"]) for m in annotation.movements for r in m.retreats

@@ -224,8 +224,9 @@ class LiveView:
 def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
     import rerun as rr
 
-    from labanrec import descriptors, mcapfile
+    from labanrec import descriptors
     from labanrec.annotate import annotate
+    from labanrec.retime_file import read_waypoints
     from labanrec.trajectory import load_trajectory
 
     trajectory = load_trajectory(path, topic=topic)
@@ -272,14 +273,7 @@ def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str) -> None:
     segments = np.stack([points[:-1], points[1:]], axis=1)
     rec.log(f"{name}/ee_path", rr.LineStrips3D(segments, colors=_speed_colours(speed[::step][:-1],
             float(np.max(speed))), radii=0.003), static=True)  # fmt: skip
-    session = mcapfile.read_metadata(path).get("labanrec.session") or {}
-    wp = session.get("waypoints") if isinstance(session, dict) else None
-    waypoints = None
-    if isinstance(wp, dict):
-        try:
-            waypoints = np.asarray(wp.get("positions_m"), dtype=np.float64).reshape(-1, 3)
-        except (TypeError, ValueError):
-            waypoints = None
+    waypoints, _ = read_waypoints(path)
     _log_scene(rec, name, waypoints)
     for m in annotation.movements:
         rec.set_time(TIMELINE, duration=m.start_s)
