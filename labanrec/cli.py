@@ -560,14 +560,30 @@ def plot(files: tuple[Path, ...], output: Path, topic: str, force: bool) -> None
     help="Write a Rerun recording (.rrd) instead of opening a viewer.",
 )
 @click.option("--spawn", is_flag=True, help="Open a Rerun viewer (the default without --save).")
+@click.option("--web", is_flag=True, help="Serve a web viewer (see --web-port) until Ctrl-C.")
+@click.option(
+    "--web-port", type=int, default=9090, show_default=True, help="Its port (gRPC on the next)."
+)
 @click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
-def view(files: tuple[Path, ...], save: Path | None, spawn: bool, topic: str, force: bool) -> None:
+def view(
+    files: tuple[Path, ...],
+    save: Path | None,
+    spawn: bool,
+    web: bool,
+    web_port: int,
+    topic: str,
+    force: bool,
+) -> None:
     """Show recordings in Rerun: the arm moving, its path, plots and Laban labels."""
     from labanrec.view import view as run_view
 
-    written = run_view(list(files), save=save, spawn=spawn or save is None, force=force,
-                       topic=topic)  # fmt: skip
+    def serving(url: str) -> None:
+        click.echo(f"serving the web viewer at {url} (Ctrl-C to stop)", err=True)
+
+    written = run_view(list(files), save=save, spawn=spawn or (save is None and not web),
+                       force=force, topic=topic, web_port=web_port if web else None,
+                       on_serving=serving)  # fmt: skip
     if written is not None:
         click.echo(f"wrote {written}: open it with `rerun {written}`")
 

@@ -20,7 +20,8 @@ import os
 import re
 import secrets
 import tempfile
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -321,9 +322,11 @@ def blueprint(names: Sequence[str]) -> Any:
 
 
 def view(paths: Sequence[str | Path], *, save: str | Path | None = None, spawn: bool = False,
-         force: bool = False, topic: str = "/joint_states") -> Path | None:  # fmt: skip
-    """Log ``paths`` to Rerun: to the .rrd ``save`` (temporary file, then rename) and/or a
-    spawned viewer. Returns the .rrd written, if any.
+         force: bool = False, topic: str = "/joint_states", web_port: int | None = None,
+         on_serving: Callable[[str], None] | None = None) -> Path | None:  # fmt: skip
+    """Log ``paths`` to Rerun: to the .rrd ``save`` (temporary file, then rename), a
+    spawned viewer, or (``web_port``) a web viewer served on that port until Ctrl-C.
+    Returns the .rrd written, if any.
 
     Raises:
         OutputExistsError: ``save`` exists and ``force`` is False.
@@ -351,6 +354,13 @@ def view(paths: Sequence[str | Path], *, save: str | Path | None = None, spawn: 
         rec.save(temp, default_blueprint=blueprint(names))
     if spawn:
         rec.spawn(connect=target is None, default_blueprint=blueprint(names))
+    url = ""
+    if web_port is not None:
+        if target is not None:
+            raise InputError("--web serves the recordings; it does not go with --save")
+        grpc = rec.serve_grpc(grpc_port=web_port + 1, default_blueprint=blueprint(names))
+        rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc)
+        url = f"http://localhost:{web_port}/?url={grpc}"
     try:
         with tempfile.TemporaryDirectory() as folder:
             urdf = Path(folder) / "panda.urdf"
@@ -358,6 +368,14 @@ def view(paths: Sequence[str | Path], *, save: str | Path | None = None, spawn: 
             for path, name in zip(files, names, strict=True):
                 _log_file(rec, urdf, path, name, topic)
         rec.flush()
+        if url:
+            if on_serving is not None:
+                on_serving(url)
+            try:
+                while True:  # serve until interrupted
+                    time.sleep(0.5)
+            except KeyboardInterrupt:
+                pass
         rec.disconnect()
         if temp is not None and target is not None:
             os.replace(temp, target)

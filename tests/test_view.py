@@ -176,3 +176,48 @@ def test_replay_streams_measured_and_commanded_as_it_goes(tmp_path: Path) -> Non
     assert main(["replay", str(bad), "-o", str(tmp_path / "o.mcap"), "--rerun-save",
                  str(tmp_path / "b.rrd"), "--quiet"]) == 2  # fmt: skip
     assert not (tmp_path / "b.rrd").exists() and not list(tmp_path.glob(".*.tmp"))
+
+
+def test_web_viewer_is_served_until_ctrl_c(tmp_path: Path) -> None:
+    import signal
+    import socket
+    import time
+    import urllib.request
+
+    def free_pair() -> int:  # the web viewer's port, and the next for its gRPC server
+        for _ in range(50):
+            with socket.socket() as a, socket.socket() as b:
+                a.bind(("localhost", 0))
+                port = int(a.getsockname()[1])
+                try:
+                    b.bind(("localhost", port + 1))
+                except OSError:
+                    continue
+                return port
+        raise AssertionError("no free port pair")
+
+    port = free_pair()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "labanrec", "view", str(RECORDINGS / "angry.mcap"), "--web",
+         "--web-port", str(port)],
+        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=tmp_path,
+    )  # fmt: skip
+    try:
+        assert proc.stderr is not None
+        line = proc.stderr.readline()  # printed once every file is logged
+        assert "serving the web viewer at http://localhost:" in line, line
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://localhost:{port}/", timeout=5) as page:
+                    assert page.status == 200
+                    break
+            except OSError:
+                assert time.monotonic() < deadline, "the web viewer did not answer"
+                time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert list(tmp_path.iterdir()) == []
