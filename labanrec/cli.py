@@ -8,15 +8,16 @@ traceback.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
 import click
 
-from labanrec.errors import LabanrecError
+from labanrec.errors import InputError, LabanrecError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -43,6 +44,45 @@ def _progress_printer(label: str, enabled: bool) -> Callable[[float, float], Non
             click.echo("", err=True)
 
     return show
+
+
+def _live_options(what: str) -> Callable[[F], F]:
+    """``--rerun`` and ``--rerun-save``: stream a simulation live to Rerun."""
+
+    def decorate(command: F) -> F:
+        command = click.option(
+            "--rerun-save",
+            type=click.Path(dir_okay=False, path_type=Path),
+            help="Write the live stream to this .rrd as it goes.",
+        )(command)
+        return click.option(
+            "--rerun", "live", is_flag=True, help=f"Stream the {what} live to a Rerun viewer."
+        )(command)
+
+    return decorate
+
+
+@contextlib.contextmanager
+def _streaming(viewer: Any) -> Iterator[None]:
+    """Finish a live stream (a :class:`labanrec.view.LiveView`, or None for none).
+
+    The .rrd is kept after success, an interrupt, a refusal or a safety stop (it shows
+    what was simulated), and removed after bad input or a bug.
+    """
+    if viewer is None:
+        yield
+        return
+    try:
+        yield
+    except (KeyboardInterrupt, LabanrecError) as exc:
+        viewer.close(keep=not isinstance(exc, InputError))
+        raise
+    except BaseException:
+        viewer.close(keep=False)
+        raise
+    saved = viewer.close()
+    if saved is not None:
+        click.echo(f"wrote {saved}: the live stream, open it with `rerun {saved}`")
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -81,12 +121,7 @@ def cli(debug: bool) -> None:
     "--interactive", is_flag=True, help="Teach by hand in MuJoCo's viewer (needs a display)."
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option("--rerun", "live", is_flag=True, help="Stream the take live to a Rerun viewer.")
-@click.option(
-    "--rerun-save",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Write the live stream to this .rrd as it goes.",
-)
+@_live_options("take")
 def record(
     expression: str,
     output: Path | None,
@@ -130,14 +165,13 @@ def record(
             viewer = LiveView(chosen.name, chosen.waypoints_m, save=rerun_save,
                               spawn=live, force=force)  # fmt: skip
         try:
-            result = run_record(
-                config,
-                progress=_progress_printer(f"record {chosen.name}", not quiet),
-                on_block=None if viewer is None else viewer.block,
-            )
+            with _streaming(viewer):
+                result = run_record(
+                    config,
+                    progress=_progress_printer(f"record {chosen.name}", not quiet),
+                    on_block=None if viewer is None else viewer.block,
+                )
         except RecordingInterrupted as stop:
-            if viewer is not None:
-                viewer.close()
             r = stop.result
             click.echo("", err=True)
             click.echo(
@@ -146,14 +180,6 @@ def record(
                 err=True,
             )
             sys.exit(EXIT_INTERRUPTED)
-        except BaseException:
-            if viewer is not None:
-                viewer.close(keep=False)
-            raise
-        if viewer is not None:
-            saved = viewer.close()
-            if saved is not None:
-                click.echo(f"wrote {saved}: the live stream, open it with `rerun {saved}`")
     pace = "" if interactive else f", {result.real_time_factor:.0f}x real time"
     click.echo(f"wrote {result.path}: {result.duration_s:.2f} s, {result.messages} messages{pace}")
 
@@ -383,12 +409,7 @@ def retime(
 @click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
 @click.option("--force", is_flag=True, help="Overwrite an existing output file.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-@click.option("--rerun", "live", is_flag=True, help="Stream the replay live to a Rerun viewer.")
-@click.option(
-    "--rerun-save",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Write the live stream to this .rrd as it goes.",
-)
+@_live_options("replay")
 def replay(
     file: Path,
     output: Path | None,
@@ -413,7 +434,6 @@ def replay(
     Exit 0 when the replay completed, 1 when the preflight refused it or a safety stop
     ended it (the log is written up to the stop), 2 on unusable input.
     """
-    from labanrec.errors import InputError
     from labanrec.replay import ReplayOptions
     from labanrec.replay import replay as run_replay
 
@@ -439,22 +459,10 @@ def replay(
 
         viewer = LiveView(file.stem, read_waypoints(file)[0], save=rerun_save, spawn=live,
                           force=force, commanded=True)  # fmt: skip
-    try:
+    with _streaming(viewer):
         result = run_replay(file, target, options, topic=topic, force=force,
                             progress=_progress_printer(f"replay {file.stem}", not quiet),
                             on_chunk=None if viewer is None else viewer.replay_chunk)  # fmt: skip
-    except InputError:
-        if viewer is not None:
-            viewer.close(keep=False)
-        raise
-    except BaseException:  # a refusal or a safety stop: keep what was streamed
-        if viewer is not None:
-            viewer.close()
-        raise
-    if viewer is not None:
-        saved = viewer.close()
-        if saved is not None:
-            click.echo(f"wrote {saved}: the live stream, open it with `rerun {saved}`")
     if dry_run:
         click.echo(f"preflight ok; move to start planned: {result.phases[0].end_s:.2f} s")
         return
