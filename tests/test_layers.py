@@ -14,6 +14,7 @@ dependency), on its own line or the line above.
 from __future__ import annotations
 
 import ast
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,43 +73,89 @@ def _resolve(name: str) -> str:
     return name
 
 
-def imports_of(module: str) -> Iterator[Import]:
+@dataclass(frozen=True)
+class Statement:
+    """An import statement of a module and where it stands."""
+
+    node: ast.Import | ast.ImportFrom
+    in_function: bool  # inside a function (at any depth)
+    type_checking: bool  # under an ``if TYPE_CHECKING`` (either branch)
+
+
+@dataclass(frozen=True)
+class Parsed:
+    """One module read and walked once: its lines, its import statements, and the
+    ``name._attr`` attribute uses (the name, the attribute, the line)."""
+
+    lines: tuple[str, ...]
+    statements: tuple[Statement, ...]
+    attributes: tuple[tuple[str, str, int], ...]
+
+
+class _Walker(ast.NodeVisitor):
+    def __init__(self) -> None:
+        self.functions = self.type_checking = 0
+        self.statements: list[Statement] = []
+        self.attributes: list[tuple[str, str, int]] = []
+
+    def visit_FunctionDef(self, node: ast.FunctionDef | ast.AsyncFunctionDef) -> None:
+        self.functions += 1
+        self.generic_visit(node)
+        self.functions -= 1
+
+    visit_AsyncFunctionDef = visit_FunctionDef
+
+    def visit_If(self, node: ast.If) -> None:
+        guard = "TYPE_CHECKING" in ast.unparse(node.test)
+        self.type_checking += guard
+        self.generic_visit(node)
+        self.type_checking -= guard
+
+    def visit_Import(self, node: ast.Import | ast.ImportFrom) -> None:
+        self.statements.append(Statement(node, self.functions > 0, self.type_checking > 0))
+
+    visit_ImportFrom = visit_Import
+
+    def visit_Attribute(self, node: ast.Attribute) -> None:
+        if isinstance(node.value, ast.Name) and node.attr.startswith("_"):
+            self.attributes.append((node.value.id, node.attr, node.lineno))
+        self.generic_visit(node)
+
+
+@functools.cache
+def parsed(module: str) -> Parsed:
+    """The module parsed once per test process (the checks below share it)."""
     path = MODULES[module]
-    tree = ast.parse(path.read_text(), str(path))
-    parents: dict[ast.AST, ast.AST] = {}
-    for node in ast.walk(tree):
-        for child in ast.iter_child_nodes(node):
-            parents[child] = node
+    text = path.read_text()
+    walker = _Walker()
+    walker.visit(ast.parse(text, str(path)))
+    return Parsed(tuple(text.splitlines()), tuple(walker.statements), tuple(walker.attributes))
 
-    def context(node: ast.AST) -> tuple[bool, bool]:
-        in_function = type_checking = False
-        while node in parents:
-            node = parents[node]
-            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
-                in_function = True
-            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-                type_checking = True
-        return in_function, type_checking
 
-    for node in ast.walk(tree):
+def imports_of(module: str) -> Iterator[Import]:
+    for statement in parsed(module).statements:
+        node, context = statement.node, (statement.in_function, statement.type_checking)
         if isinstance(node, ast.Import):
             for alias in node.names:
                 if alias.name.split(".")[0] == "labanrec":
-                    yield Import(module, _resolve(alias.name), ("",), node.lineno, *context(node))
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                    yield Import(module, _resolve(alias.name), ("",), node.lineno, *context)
+        elif node.module and node.level == 0:
             if node.module.split(".")[0] != "labanrec":
                 continue
             for alias in node.names:
                 sub = f"{node.module}.{alias.name}"
                 if sub in MODULES:  # from labanrec.io import mcapfile
-                    yield Import(module, sub, ("",), node.lineno, *context(node))
+                    yield Import(module, sub, ("",), node.lineno, *context)
                 else:
-                    yield Import(
-                        module, _resolve(node.module), (alias.name,), node.lineno, *context(node)
-                    )
+                    yield Import(module, _resolve(node.module), (alias.name,), node.lineno,
+                                 *context)  # fmt: skip
 
 
-ALL_IMPORTS = [imp for module in MODULES for imp in imports_of(module)]
+@functools.cache
+def all_imports() -> tuple[Import, ...]:
+    """Every package import of every module (read when a test needs them, not at
+    collection: each test process collects this file)."""
+    return tuple(imp for module in MODULES for imp in imports_of(module))
 
 
 def test_every_module_is_in_a_layer() -> None:
@@ -119,7 +166,7 @@ def test_every_module_is_in_a_layer() -> None:
 def test_no_module_imports_a_higher_layer() -> None:
     upward = [
         f"{imp.source}:{imp.line} imports {imp.target}"
-        for imp in ALL_IMPORTS
+        for imp in all_imports()
         if layer_of(imp.target) > layer_of(imp.source)
     ]
     assert not upward, "upward imports:\n" + "\n".join(upward)
@@ -127,7 +174,7 @@ def test_no_module_imports_a_higher_layer() -> None:
 
 def test_no_import_circles() -> None:
     graph: dict[str, set[str]] = {m: set() for m in MODULES}
-    for imp in ALL_IMPORTS:
+    for imp in all_imports():
         if imp.target != imp.source and not imp.type_checking:
             graph[imp.source].add(imp.target)
     # A package's __init__ importing its own submodules is how packages work, not a circle.
@@ -157,7 +204,7 @@ def test_no_import_circles() -> None:
 def test_no_private_names_across_modules() -> None:
     private = [
         f"{imp.source}:{imp.line} imports {name} from {imp.target}"
-        for imp in ALL_IMPORTS
+        for imp in all_imports()
         for name in imp.names
         if name.startswith("_")
         and not (name.startswith("__") and name.endswith("__"))
@@ -168,9 +215,9 @@ def test_no_private_names_across_modules() -> None:
 
 def _private_attribute_uses(module: str) -> Iterator[str]:
     """``mod._name`` where ``mod`` is another package module bound by an import."""
-    tree = ast.parse(MODULES[module].read_text())
     bound: dict[str, str] = {}
-    for node in ast.walk(tree):
+    for statement in parsed(module).statements:
+        node = statement.node
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             for alias in node.names:
                 sub = f"{node.module}.{alias.name}"
@@ -180,15 +227,9 @@ def _private_attribute_uses(module: str) -> Iterator[str]:
             for alias in node.names:
                 if alias.name in MODULES and alias.asname:
                     bound[alias.asname] = alias.name
-    for node in ast.walk(tree):
-        if (
-            isinstance(node, ast.Attribute)
-            and isinstance(node.value, ast.Name)
-            and node.value.id in bound
-            and node.attr.startswith("_")
-            and not node.attr.startswith("__")
-        ):
-            yield f"{module}:{node.lineno} uses {node.value.id}.{node.attr}"
+    for name, attr, line in parsed(module).attributes:
+        if name in bound and not attr.startswith("__"):
+            yield f"{module}:{line} uses {name}.{attr}"
 
 
 def test_no_private_attributes_of_other_modules() -> None:
@@ -197,24 +238,11 @@ def test_no_private_attributes_of_other_modules() -> None:
 
 
 def _deferred_without_reason(module: str) -> Iterator[str]:
-    lines = MODULES[module].read_text().splitlines()
-    tree = ast.parse("\n".join(lines))
-    parents: dict[ast.AST, ast.AST] = {}
-    for node in ast.walk(tree):
-        for child in ast.iter_child_nodes(node):
-            parents[child] = node
-    for node in ast.walk(tree):
-        if not isinstance(node, ast.Import | ast.ImportFrom):
+    lines = parsed(module).lines
+    for statement in parsed(module).statements:
+        if not statement.in_function:
             continue
-        up: ast.AST = node
-        in_function = False
-        while up in parents:
-            up = parents[up]
-            if isinstance(up, ast.FunctionDef | ast.AsyncFunctionDef):
-                in_function = True
-                break
-        if not in_function:
-            continue
+        node = statement.node
         here = lines[node.lineno - 1]
         reasons = ("# lazy:", "# optional:")
         if any(r in here for r in reasons):
@@ -240,17 +268,29 @@ def test_imports_inside_functions_say_why() -> None:
     )
 
 
-@pytest.mark.parametrize("heavy", ["mujoco", "pinocchio", "rerun", "scipy", "matplotlib"])
-def test_import_labanrec_is_cheap(heavy: str) -> None:
-    """``import labanrec`` and the CLI's --help load none of the heavy libraries."""
+HEAVY = ("mujoco", "pinocchio", "rerun", "scipy", "matplotlib")
+
+
+@functools.cache
+def heavy_loaded() -> dict[str, bool]:
+    """Which heavy libraries a fresh ``import labanrec`` plus the CLI's --help loaded (one
+    new process for all of them)."""
+    import json
     import subprocess
     import sys
 
     code = (
-        "import sys, labanrec, labanrec.cli.app as app\n"
+        "import json, sys, labanrec, labanrec.cli.app as app\n"
         "from click.testing import CliRunner\n"
         "assert CliRunner().invoke(app.cli, ['--help']).exit_code == 0\n"
-        f"print({heavy!r} in sys.modules)"
+        f"print(json.dumps({{h: h in sys.modules for h in {HEAVY!r}}}))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False", f"{heavy} imported by import labanrec / --help"
+    loaded: dict[str, bool] = json.loads(out.stdout)
+    return loaded
+
+
+@pytest.mark.parametrize("heavy", HEAVY)
+def test_import_labanrec_is_cheap(heavy: str) -> None:
+    """``import labanrec`` and the CLI's --help load none of the heavy libraries."""
+    assert not heavy_loaded()[heavy], f"{heavy} imported by import labanrec / --help"
