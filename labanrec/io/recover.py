@@ -12,17 +12,20 @@ report says what was saved and what was lost, per channel, with time ranges.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_stream
 
 from labanrec.errors import InputError, RecordingFormatError
-from labanrec.io.channel_reader import MAGIC
+from labanrec.io.channel_reader import MAGIC, chunk_messages
 from labanrec.io.mcapfile import RecordingWriter, check_derived_output
 
 MAX_RECORD_BYTES = 1 << 31
@@ -46,6 +49,25 @@ class ReadStopped:
     why: str
 
 
+class _SalvageReader(StreamReader):
+    """mcap's stream reader, its MessageIndex records checked for shape and skipped.
+
+    Neither ``recover`` (which writes new indexes) nor ``doctor`` reads them, and mcap's
+    reader parses their entries one by one in Python (a third of a doctor's time on the
+    shipped recordings). A MessageIndex record whose entries do not fit it stops reading
+    there, as another unreadable record does.
+    """
+
+    def _read_record(self, opcode: int, length: int) -> Any:
+        if opcode != Opcode.MESSAGE_INDEX:
+            return super()._read_record(opcode, length)
+        body = self._stream.read(length)
+        (entry_bytes,) = struct.unpack_from("<I", body, 2) if length >= 6 else (-1,)
+        if entry_bytes < 0 or entry_bytes % 16 or 6 + entry_bytes > length:
+            raise McapError(f"a message index record of {length} bytes holds no whole entries")
+        return None
+
+
 def salvage_records(stream: BinaryIO) -> Iterator[Any]:
     """Every record of an MCAP stream that can be read, in file order, never raising.
 
@@ -55,8 +77,8 @@ def salvage_records(stream: BinaryIO) -> Iterator[Any]:
     Shared by :func:`recover` and ``labanrec doctor``.
     """
 
-    reader = StreamReader(stream, emit_chunks=True, validate_crcs=True,
-                          record_size_limit=MAX_RECORD_BYTES)  # fmt: skip
+    reader = _SalvageReader(stream, emit_chunks=True, validate_crcs=True,
+                            record_size_limit=MAX_RECORD_BYTES)  # fmt: skip
     records = reader.records
     while True:
         try:
@@ -70,13 +92,33 @@ def salvage_records(stream: BinaryIO) -> Iterator[Any]:
             yield record
             continue
         try:
-            inner = list(breakup_chunk(record, validate_crc=True))
+            inner = chunk_contents(record)
         except Exception as exc:  # a corrupt chunk: skip it, the next may be whole
             yield LostChunk(record.message_start_time, record.message_end_time,
                             type(exc).__name__)  # fmt: skip
             continue
         yield record
         yield from inner
+
+
+def chunk_contents(chunk: Chunk) -> list[Any]:
+    """The records of a chunk, as mcap's ``breakup_chunk(chunk, validate_crc=True)`` gives
+    them (it raises on a damaged chunk). A chunk of message records only, the way labanrec
+    and most writers chunk, is split by :func:`~labanrec.io.channel_reader.chunk_messages`
+    (numpy over the record headers, about 30x faster than reading record by record); any
+    other chunk (channels or schemas inside, unknown records, a malformed record) goes
+    through ``breakup_chunk``, which reads it or raises."""
+    stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+    data = stream.read(size)
+    found = chunk_messages(data, only_messages=True)
+    if found is None:
+        return breakup_chunk(chunk, validate_crc=True)
+    fields, starts, ends = found
+    rows = zip(fields.tolist(), starts.tolist(), ends.tolist(), strict=True)
+    return [
+        Message(channel_id=c, sequence=s, log_time=t, publish_time=p, data=data[a:b])
+        for (c, s, t, p), a, b in rows
+    ]
 
 
 @dataclass
