@@ -37,15 +37,14 @@ imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
 SMALL = RenderOptions(width_px=96, height_px=72, fps=2.0)
 
 
-def renderer_works() -> bool:
+@pytest.fixture(scope="module", autouse=True)
+def _renderer() -> None:
+    """Skip without an offscreen OpenGL renderer, probed when a test of this file runs (not
+    when every test process collects it: a probe opens a GL context, about a second)."""
     try:
         rendering.probe()
     except RendererUnavailableError:
-        return False
-    return True
-
-
-pytestmark = pytest.mark.skipif(not renderer_works(), reason="no offscreen OpenGL renderer")
+        pytest.skip("no offscreen OpenGL renderer")
 
 
 def read_video(path: Path) -> tuple[dict[str, object], np.ndarray]:

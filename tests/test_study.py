@@ -13,17 +13,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy import stats
 
 from labanrec.cli.app import main
 from labanrec.errors import InputError
 from labanrec.study.analysis import StudyResult, analyze
 from labanrec.study.answers import Answers, read_answers, reliability, scores
 from labanrec.study.lexicon import Lexicon, load_lexicon, normalise
-from labanrec.study.report import write_outputs
 from labanrec.study.simulate import STIMULI, SimulationConfig, simulate
 
-pytest.importorskip("pingouin")
+
+@pytest.fixture(scope="module", autouse=True)
+def _pingouin() -> None:
+    """Skip without pingouin (the study extra), checked when a test of this file runs:
+    collecting this file in every test process then costs no SciPy stats, pandas or
+    matplotlib (about 2.5 s a process)."""
+    pytest.importorskip("pingouin")
+
 
 # A made-up lexicon (values invented for the test; no real lexicon is shipped or used).
 LEXICON = """word,valence,arousal,dominance
@@ -158,11 +163,13 @@ def test_anova_matches_statsmodels(result: StudyResult) -> None:
 
 
 def test_tukey_matches_scipy(result: StudyResult) -> None:
+    from scipy.stats import tukey_hsd
+
     stimuli = list(result.answers.stimuli)
     for measure in ("rosas.competence", "valence"):
         data = result.values[result.values["measure"] == measure]
         groups = [data.loc[data["stimulus"] == s, "value"].to_numpy() for s in stimuli]
-        reference = stats.tukey_hsd(*groups)
+        reference = tukey_hsd(*groups)
         pairs = {(p.a, p.b): p for p in result.pairs[measure]}
         assert len(pairs) == math.comb(len(stimuli), 2)
         for (i, a), (j, b) in itertools.combinations(enumerate(stimuli), 2):
@@ -237,6 +244,8 @@ def test_lexicon_normalisation_and_unknown_words(
 
 
 def test_outputs_are_written_and_marked_simulated(result: StudyResult, folder: Path) -> None:
+    from labanrec.study.report import write_outputs
+
     written = write_outputs(result, folder / "out")
     names = {p.name for p in written}
     assert {"report.md", "anova.csv", "tukey.csv", "boxplots.png", "vad.png"} <= names
