@@ -687,15 +687,15 @@ def test_batches_write_what_per_message_writes_would(
         patch.setattr(mcapfile, "_BulkWriter", _PlainWriter)
         patch.setattr(RecordingWriter, "_add_many", _one_by_one)
         assert _write_batches(reference, chunk_size) == count
-    for order in (False, True):
-        assert _messages(batched, order) == _messages(reference, order)
     assert len(_messages(batched, False)) == count
-    ours, theirs = summary(batched), summary(reference)
-    assert ours.statistics is not None and ours.statistics.message_count == count
-    assert ours.statistics == theirs.statistics  # counts per channel, start and end times
-    assert ours.chunk_indexes == theirs.chunk_indexes
     assert _check_message_indexes(batched) == count
-    assert batched.read_bytes() == reference.read_bytes()
+    if batched.read_bytes() != reference.read_bytes():  # the same bytes hold all below
+        for order in (False, True):
+            assert _messages(batched, order) == _messages(reference, order)
+        ours, theirs = summary(batched), summary(reference)
+        assert ours.statistics == theirs.statistics  # counts per channel, start and end times
+        assert ours.chunk_indexes == theirs.chunk_indexes
+        pytest.fail("the same messages, statistics and chunk indexes, but other bytes")
 
 
 def _mcap_bytes(writer_class: type[Writer], chunk_size: int, batched: bool) -> bytes:
