@@ -6,6 +6,7 @@ held joints (the Panda's fingers) sit at their held positions in :meth:`ArmKinem
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -14,6 +15,55 @@ import numpy.typing as npt
 from labanrec.errors import InputError
 from labanrec.robot.arm import Arm
 from labanrec.robot.limits import FloatArray
+
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+_REVOLUTE = {f"JointModelR{name}": axis for name, axis in _AXES.items()}
+_PRISMATIC = {f"JointModelP{name}": axis for name, axis in _AXES.items()}
+
+
+@dataclasses.dataclass(frozen=True)
+class ChainPoses:
+    """Forward kinematics of joint samples, in the base frame.
+
+    Attributes:
+        ee_position_m: The end-effector frame's origin, shape (N, 3), metres.
+        ee_rotation: The end-effector frame's rotation, shape (N, 3, 3) (columns: its axes).
+        joint_origin_m: The arm joints' origins, shape (N, dof, 3), metres.
+    """
+
+    ee_position_m: FloatArray
+    ee_rotation: FloatArray
+    joint_origin_m: FloatArray
+
+
+@dataclasses.dataclass(frozen=True)
+class _ChainJoint:
+    """One joint of the chain from the root to the end-effector frame, as the matrix
+    ``factors`` (3, k) that the parent's rotation multiplies: its placement's translation
+    ``t``, then for a revolute joint about the unit axis ``a`` (placement rotation ``R``,
+    ``K`` the cross-product matrix of ``a``) ``R a a^T``, ``R (I - a a^T)``, ``R K``
+    (Rodrigues: the rotation is their sum weighted 1, cos q, sin q), for a prismatic one
+    ``R a`` and ``R``, for a fixed one (held joint, the frame) ``R``. ``column`` is the
+    arm joint's index in the samples, -1 for a fixed one."""
+
+    kind: str
+    column: int
+    factors: FloatArray
+
+
+def _chain_joint(kind: str, column: int, placement: Any, axis: FloatArray) -> _ChainJoint:
+    rotation = np.asarray(placement.rotation, dtype=np.float64)
+    translation = np.asarray(placement.translation, dtype=np.float64)[:, None]
+    if kind == "R":
+        along = np.outer(axis, axis)
+        cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                          [-axis[1], axis[0], 0.0]])  # fmt: skip
+        parts = [translation, rotation @ along, rotation @ (np.eye(3) - along), rotation @ cross]
+    elif kind == "P":
+        parts = [translation, (rotation @ axis)[:, None], rotation]
+    else:
+        parts = [translation, rotation]
+    return _ChainJoint(kind=kind, column=column, factors=np.hstack(parts))
 
 
 class ArmKinematics:
@@ -50,6 +100,44 @@ class ArmKinematics:
         for index, (_, value) in zip(held_idx, arm.held_joints, strict=True):
             self._q_template[index] = value
         self._q_template[self.arm_idx_q] = arm.home_q_rad
+        self._chain = self._batched_chain()
+
+    def _batched_chain(self) -> tuple[_ChainJoint, ...] | None:
+        """The joints from the root to the end-effector frame's joint, for
+        :meth:`chain_poses`; None where one is of a type it does not handle or an arm
+        joint is not on the chain (then the per-sample Pinocchio loop is used)."""
+        pin, model = self._pin, self.model
+        columns = {int(model.getJointId(name)): j for j, name in enumerate(self.arm.joint_names)}
+        path = []
+        joint_id = int(model.frames[self.ee_frame_id].parentJoint)
+        while joint_id != 0:
+            path.append(joint_id)
+            joint_id = int(model.parents[joint_id])
+        path.reverse()
+        if not set(columns) <= set(path):
+            return None
+        data = model.createData()
+        pin.forwardKinematics(model, data, self._q_template)
+        chain = []
+        for joint_id in path:
+            joint = model.joints[joint_id]
+            name = joint.shortname()
+            if name in _REVOLUTE or name in _PRISMATIC:
+                axis = np.asarray(_REVOLUTE.get(name, _PRISMATIC.get(name)), dtype=np.float64)
+            elif name in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"):
+                axis = np.array(joint.extract().axis, dtype=np.float64)
+            else:
+                return None
+            placement = model.jointPlacements[joint_id]
+            if joint_id not in columns:
+                # not an arm joint: held at its template value, a constant placement
+                kind, placement = "fixed", data.liMi[joint_id]
+            else:
+                kind = "R" if name in _REVOLUTE or "Revolute" in name else "P"
+            chain.append(_chain_joint(kind, columns.get(joint_id, -1), placement, axis))
+        frame = model.frames[self.ee_frame_id].placement
+        chain.append(_chain_joint("fixed", -1, frame, np.zeros(3)))
+        return tuple(chain)
 
     def _indices(self, names: tuple[str, ...], where: str, *, velocity: bool) -> npt.NDArray[Any]:
         out = []
@@ -122,18 +210,72 @@ class ArmKinematics:
         """End-effector position (3,) in the base frame, metres."""
         return self.T_ee_base(q_arm_rad)[:3, 3].copy()
 
-    def ee_positions(self, q_arm_rad: npt.ArrayLike) -> FloatArray:
-        """End-effector positions (N, 3) for joint samples (N, >=dof)."""
-        qs = np.atleast_2d(np.asarray(q_arm_rad, dtype=np.float64))
-        out = np.empty((len(qs), 3))
+    def chain_poses(self, q_arm_rad: npt.ArrayLike) -> ChainPoses:
+        """Forward kinematics of joint samples (N, >=dof) all at once: the end-effector
+        frame's pose and the arm joints' origins, in the base frame.
+
+        Pinocchio's Python API computes one configuration per call (about 27 us each from
+        Python), so this composes the same transforms with numpy over all samples at
+        once, from Pinocchio's own model: each joint's placement in its parent
+        (``model.jointPlacements``), its type and axis, ``model.parents`` from the root
+        to the end-effector frame's joint, and the frame's placement in that joint. A
+        joint on that chain that is not an arm joint is held at its value in
+        :meth:`full_q`. It agrees with Pinocchio to rounding (1e-15). A chain with a
+        joint type other than revolute or prismatic (about x, y, z or any axis), or an
+        arm joint off the chain, falls back to Pinocchio's per-sample loop (same result,
+        slower)."""
+        qs = np.atleast_2d(np.asarray(q_arm_rad, dtype=np.float64))[:, : self.dof]
+        if self._chain is None:
+            return self._chain_poses_loop(qs)
+        n = len(qs)
+        # samples on the last axis, so that every operation runs along them
+        q_t = np.ascontiguousarray(qs.T)
+        rotation = np.repeat(np.eye(3)[:, :, None], n, axis=2)  # (3, 3, n)
+        translation = np.zeros((3, n))
+        origins = np.empty((self.dof, 3, n))
+        for joint in self._chain:
+            # the parent's rotation times the joint's factors: (3, k, n), one product
+            product = np.matmul(joint.factors.T, rotation)
+            translation = translation + product[:, 0]
+            if joint.kind == "R":
+                angle = q_t[joint.column]
+                rotation = product[:, 1:4] + np.cos(angle) * product[:, 4:7]
+                rotation += np.sin(angle) * product[:, 7:10]
+            elif joint.kind == "P":
+                translation += q_t[joint.column] * product[:, 1]
+                rotation = product[:, 2:5]
+            else:
+                rotation = product[:, 1:4]
+            if joint.column >= 0:
+                origins[joint.column] = translation
+        return ChainPoses(
+            ee_position_m=np.ascontiguousarray(translation.T),
+            ee_rotation=np.ascontiguousarray(rotation.transpose(2, 0, 1)),
+            joint_origin_m=np.ascontiguousarray(origins.transpose(2, 0, 1)),
+        )
+
+    def _chain_poses_loop(self, qs: FloatArray) -> ChainPoses:
+        """:meth:`chain_poses` by Pinocchio, one sample per call."""
         pin = self._pin
-        q = self._q_template.copy()
         model, data, frame = self.model, self.data, self.ee_frame_id
+        ids = [int(model.getJointId(name)) for name in self.arm.joint_names]
+        n = len(qs)
+        position, rotation = np.empty((n, 3)), np.empty((n, 3, 3))
+        origins = np.empty((n, self.dof, 3))
+        q = self._q_template.copy()
         for i, row in enumerate(qs):
-            q[self.arm_idx_q] = row[: self.dof]
+            q[self.arm_idx_q] = row
             pin.forwardKinematics(model, data, q)  # the end-effector frame only, not all
-            out[i] = pin.updateFramePlacement(model, data, frame).translation
-        return out
+            placement = pin.updateFramePlacement(model, data, frame)
+            position[i], rotation[i] = placement.translation, placement.rotation
+            for j, joint_id in enumerate(ids):
+                origins[i, j] = data.oMi[joint_id].translation
+        return ChainPoses(ee_position_m=position, ee_rotation=rotation, joint_origin_m=origins)
+
+    def ee_positions(self, q_arm_rad: npt.ArrayLike) -> FloatArray:
+        """End-effector positions (N, 3) for joint samples (N, >=dof)
+        (:meth:`chain_poses`)."""
+        return self.chain_poses(q_arm_rad).ee_position_m
 
     def joint_positions(self, q_arm_rad: npt.ArrayLike) -> FloatArray:
         """Positions (dof, 3) of the arm joints' origins in the base frame, metres."""
