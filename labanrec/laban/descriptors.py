@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from labanrec.io.trajectory import JointTrajectory
 from labanrec.robot.arm import Arm
@@ -157,24 +156,11 @@ def kinematics(trajectory: JointTrajectory, rate_hz: float = FEATURE_RATE_HZ) ->
 
     uniform = trajectory.resampled(rate_hz)
     robot_arm = trajectory.arm
-    kin = arm_kinematics(robot_arm)
-    model, data = kin.model, kin.data
-    dof = robot_arm.dof
-    shoulder, elbow, wrist = landmarks(dof)
-    joint_ids = [int(model.getJointId(name)) for name in robot_arm.joint_names]
+    shoulder, elbow, wrist = landmarks(robot_arm.dof)
     n = len(uniform.time_s)
-    position = np.empty((n, 3))
-    axis = np.empty((n, 3))
-    origins = np.empty((n, dof, 3))
-    q = kin.full_q(robot_arm.home_q_rad)
-    for i in range(n):
-        q[kin.arm_idx_q] = uniform.q_rad[i]
-        pin.forwardKinematics(model, data, q)
-        placement = pin.updateFramePlacement(model, data, kin.ee_frame_id)
-        position[i] = placement.translation
-        axis[i] = placement.rotation[:, 2]
-        for j, joint_id in enumerate(joint_ids):
-            origins[i, j] = data.oMi[joint_id].translation
+    poses = arm_kinematics(robot_arm).chain_poses(uniform.q_rad)  # all samples at once
+    position, origins = poses.ee_position_m, poses.joint_origin_m
+    axis = np.ascontiguousarray(poses.ee_rotation[:, :, 2])
     arm = origins[:, wrist] - origins[:, shoulder]
     arm_length = np.linalg.norm(arm, axis=1)
     cos_bend = np.sum(arm * axis, axis=1) / arm_length

@@ -1,0 +1,120 @@
+"""ArmKinematics.chain_poses (forward kinematics of many samples in numpy) against
+Pinocchio's own forward kinematics, one configuration per call, on every built-in arm,
+the toy URDF arm and a Panda URDF edited to carry every joint type the batch handles
+(revolute and prismatic about x, y, z and unaligned axes)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from labanrec.robot.arm import Arm
+from labanrec.robot.arms import BUILTIN_ARMS, arm_from_urdf_text, builtin_arm, load_arm
+from labanrec.robot.kinematics import ArmKinematics
+
+DATA = Path(__file__).parent / "data"
+TOLERANCE = 1e-12
+
+# joint -> (type, axis) in the edited Panda URDF
+EDITS = {
+    "panda_joint2": ("revolute", "1 0 0"),
+    "panda_joint3": ("revolute", "0.48 0.6 0.64"),
+    "panda_joint4": ("revolute", "0 1 0"),
+    "panda_joint5": ("prismatic", "0 0 1"),
+    "panda_joint6": ("prismatic", "0.6 0 -0.8"),
+    "panda_joint7": ("prismatic", "0 1 0"),
+}
+
+
+def _edited_panda() -> Arm:
+    text = builtin_arm("panda").urdf_text
+    for name, (kind, axis) in EDITS.items():
+        pattern = rf'(<joint name="{name}" type=")revolute(">.*?<axis xyz=")[^"]*(")'
+        text, count = re.subn(pattern, rf"\g<1>{kind}\g<2>{axis}\g<3>", text, flags=re.S)
+        assert count == 1, name
+    return arm_from_urdf_text(text, source="edited panda", ee_frame="panda_hand_tcp")
+
+
+def _arm(name: str) -> Arm:
+    if name == "toy6":
+        return load_arm(DATA / "toy6.urdf", limits_file=DATA / "toy6.yaml")
+    if name == "edited-panda":
+        return _edited_panda()
+    return builtin_arm(name)
+
+
+ARMS = (*BUILTIN_ARMS, "toy6", "edited-panda")
+
+
+def _samples(arm: Arm, seed: int) -> np.ndarray:
+    """Random samples inside the limits, and the limits themselves (each end, mixed)."""
+    lo, hi = np.asarray(arm.limits.q_min_rad), np.asarray(arm.limits.q_max_rad)
+    rng = np.random.default_rng(seed)
+    inside = rng.uniform(lo, hi, size=(300, arm.dof))
+    corners = np.where(rng.integers(0, 2, size=(20, arm.dof)).astype(bool), lo, hi)
+    return np.vstack([inside, lo, hi, corners, np.asarray(arm.home_q_rad)])
+
+
+def _pinocchio(kin: ArmKinematics, qs: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The poses by Pinocchio, one configuration per call, on a data of its own."""
+    model = kin.model
+    data = model.createData()
+    ids = [model.getJointId(name) for name in kin.arm.joint_names]
+    position, rotation = np.empty((len(qs), 3)), np.empty((len(qs), 3, 3))
+    origins = np.empty((len(qs), kin.dof, 3))
+    for i, q in enumerate(qs):
+        pin.framesForwardKinematics(model, data, kin.full_q(q))
+        position[i] = data.oMf[kin.ee_frame_id].translation
+        rotation[i] = data.oMf[kin.ee_frame_id].rotation
+        origins[i] = [data.oMi[j].translation for j in ids]
+    return position, rotation, origins
+
+
+@pytest.mark.parametrize("name", ARMS)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_batched_poses_equal_pinocchio(name: str, seed: int) -> None:
+    kin = ArmKinematics(_arm(name))
+    qs = _samples(kin.arm, seed)
+    poses = kin.chain_poses(qs)
+    position, rotation, origins = _pinocchio(kin, qs)
+    assert poses.ee_position_m.shape == (len(qs), 3)
+    assert poses.ee_rotation.shape == (len(qs), 3, 3)
+    assert poses.joint_origin_m.shape == (len(qs), kin.dof, 3)
+    np.testing.assert_allclose(poses.ee_position_m, position, rtol=0, atol=TOLERANCE)
+    np.testing.assert_allclose(poses.ee_rotation, rotation, rtol=0, atol=TOLERANCE)
+    np.testing.assert_allclose(poses.joint_origin_m, origins, rtol=0, atol=TOLERANCE)
+    np.testing.assert_allclose(kin.ee_positions(qs), position, rtol=0, atol=TOLERANCE)
+    # the samples move the arm: a wrong axis or placement could not pass unnoticed
+    assert np.ptp(position, axis=0).min() > 0.05
+
+
+def test_edited_panda_has_every_joint_type() -> None:
+    kin = ArmKinematics(_edited_panda())
+    kinds = {kin.model.joints[kin.model.getJointId(n)].shortname() for n in kin.arm.joint_names}
+    assert kinds == {
+        "JointModelRZ",
+        "JointModelRX",
+        "JointModelRY",
+        "JointModelRevoluteUnaligned",
+        "JointModelPZ",
+        "JointModelPrismaticUnaligned",
+        "JointModelPY",
+    }
+
+
+def test_wider_samples_and_one_sample() -> None:
+    """Columns past dof are ignored (as by ee_positions), one sample is a batch of one."""
+    kin = ArmKinematics(builtin_arm("panda"))
+    qs = _samples(kin.arm, 3)
+    wide = np.hstack([qs, np.full((len(qs), 2), 0.04)])
+    np.testing.assert_array_equal(kin.chain_poses(wide).ee_position_m,
+                                  kin.chain_poses(qs).ee_position_m)  # fmt: skip
+    one = kin.chain_poses(qs[0])
+    np.testing.assert_allclose(one.ee_position_m[0], kin.ee_position(qs[0]), rtol=0, atol=TOLERANCE)
+    np.testing.assert_allclose(one.joint_origin_m[0], kin.joint_positions(qs[0]), rtol=0,
+                               atol=TOLERANCE)  # fmt: skip
+    assert kin.chain_poses(np.empty((0, kin.dof))).ee_position_m.shape == (0, 3)
