@@ -39,31 +39,47 @@ class ChainPoses:
 @dataclasses.dataclass(frozen=True)
 class _ChainJoint:
     """One joint of the chain from the root to the end-effector frame, as the matrix
-    ``factors`` (3, k) that the parent's rotation multiplies: its placement's translation
-    ``t``, then for a revolute joint about the unit axis ``a`` (placement rotation ``R``,
-    ``K`` the cross-product matrix of ``a``) ``R a a^T``, ``R (I - a a^T)``, ``R K``
-    (Rodrigues: the rotation is their sum weighted 1, cos q, sin q), for a prismatic one
-    ``R a`` and ``R``, for a fixed one (held joint, the frame) ``R``. ``column`` is the
-    arm joint's index in the samples, -1 for a fixed one."""
+    ``factors`` (k, 3) whose product with the parent's rotation gives, column by column,
+    the joint's origin offset and what its own motion acts on.
+
+    With ``t``, ``R`` its placement in the parent and ``a`` its unit axis: a revolute
+    joint's factors are ``[t, R Q]^T``, ``Q`` a rotation whose third column is ``a``, so
+    that it turns about the third column by ``cos q``, ``sin q`` (two columns mixed); the
+    ``Q^T`` it leaves over is carried into the next joint's factors (``carry``). A
+    prismatic joint's are ``[t, R a, R]^T``, a fixed one's (a held joint, the frame)
+    ``[t, R]^T``. ``column`` is the arm joint's index in the samples, -1 for a fixed one."""
 
     kind: str
     column: int
     factors: FloatArray
 
 
-def _chain_joint(kind: str, column: int, placement: Any, axis: FloatArray) -> _ChainJoint:
+def _basis(axis: FloatArray) -> FloatArray:
+    """A rotation (3, 3) whose third column is the unit ``axis`` (exact for x, y, z)."""
+    axis = axis / np.linalg.norm(axis)
+    helper = np.array([0.0, 1.0, 0.0]) if abs(axis[0]) > 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(helper, axis)
+    u /= np.linalg.norm(u)
+    return np.column_stack([u, np.cross(axis, u), axis])
+
+
+def _chain_joint(
+    kind: str, column: int, placement: Any, axis: FloatArray, carry: FloatArray
+) -> tuple[_ChainJoint, FloatArray]:
+    """The joint's factors (:class:`_ChainJoint`), and the rotation it carries over."""
     rotation = np.asarray(placement.rotation, dtype=np.float64)
     translation = np.asarray(placement.translation, dtype=np.float64)[:, None]
+    leftover = np.eye(3)
     if kind == "R":
-        along = np.outer(axis, axis)
-        cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
-                          [-axis[1], axis[0], 0.0]])  # fmt: skip
-        parts = [translation, rotation @ along, rotation @ (np.eye(3) - along), rotation @ cross]
+        basis = _basis(axis)
+        parts = [translation, rotation @ basis]
+        leftover = basis.T
     elif kind == "P":
         parts = [translation, (rotation @ axis)[:, None], rotation]
     else:
         parts = [translation, rotation]
-    return _ChainJoint(kind=kind, column=column, factors=np.hstack(parts))
+    factors = np.ascontiguousarray((carry @ np.hstack(parts)).T)
+    return _ChainJoint(kind=kind, column=column, factors=factors), leftover
 
 
 class ArmKinematics:
@@ -119,6 +135,7 @@ class ArmKinematics:
         data = model.createData()
         pin.forwardKinematics(model, data, self._q_template)
         chain = []
+        carry = np.eye(3)
         for joint_id in path:
             joint = model.joints[joint_id]
             name = joint.shortname()
@@ -134,9 +151,12 @@ class ArmKinematics:
                 kind, placement = "fixed", data.liMi[joint_id]
             else:
                 kind = "R" if name in _REVOLUTE or "Revolute" in name else "P"
-            chain.append(_chain_joint(kind, columns.get(joint_id, -1), placement, axis))
+            joint_factors, carry = _chain_joint(
+                kind, columns.get(joint_id, -1), placement, axis, carry
+            )
+            chain.append(joint_factors)
         frame = model.frames[self.ee_frame_id].placement
-        chain.append(_chain_joint("fixed", -1, frame, np.zeros(3)))
+        chain.append(_chain_joint("fixed", -1, frame, np.zeros(3), carry)[0])
         return tuple(chain)
 
     def _indices(self, names: tuple[str, ...], where: str, *, velocity: bool) -> npt.NDArray[Any]:
@@ -230,17 +250,22 @@ class ArmKinematics:
         n = len(qs)
         # samples on the last axis, so that every operation runs along them
         q_t = np.ascontiguousarray(qs.T)
+        cos, sin = np.cos(q_t), np.sin(q_t)
         rotation = np.repeat(np.eye(3)[:, :, None], n, axis=2)  # (3, 3, n)
         translation = np.zeros((3, n))
         origins = np.empty((self.dof, 3, n))
         for joint in self._chain:
             # the parent's rotation times the joint's factors: (3, k, n), one product
-            product = np.matmul(joint.factors.T, rotation)
+            product = np.matmul(joint.factors, rotation)
             translation = translation + product[:, 0]
             if joint.kind == "R":
-                angle = q_t[joint.column]
-                rotation = product[:, 1:4] + np.cos(angle) * product[:, 4:7]
-                rotation += np.sin(angle) * product[:, 7:10]
+                c, s = cos[joint.column], sin[joint.column]
+                rotation = np.empty((3, 3, n))
+                np.multiply(c, product[:, 1], out=rotation[:, 0])
+                rotation[:, 0] += s * product[:, 2]
+                np.multiply(c, product[:, 2], out=rotation[:, 1])
+                rotation[:, 1] -= s * product[:, 1]
+                rotation[:, 2] = product[:, 3]
             elif joint.kind == "P":
                 translation += q_t[joint.column] * product[:, 1]
                 rotation = product[:, 2:5]
