@@ -69,7 +69,7 @@ def _chain_joint(
     """The joint's factors (:class:`_ChainJoint`), and the rotation it carries over."""
     rotation = np.asarray(placement.rotation, dtype=np.float64)
     translation = np.asarray(placement.translation, dtype=np.float64)[:, None]
-    leftover = np.eye(3)
+    leftover: FloatArray = np.eye(3)
     if kind == "R":
         basis = _basis(axis)
         parts = [translation, rotation @ basis]
@@ -135,7 +135,7 @@ class ArmKinematics:
         data = model.createData()
         pin.forwardKinematics(model, data, self._q_template)
         chain = []
-        carry = np.eye(3)
+        carry: FloatArray = np.eye(3)
         for joint_id in path:
             joint = model.joints[joint_id]
             name = joint.shortname()
