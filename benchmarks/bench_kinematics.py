@@ -2,7 +2,8 @@
 
 Prints, measured in this run on this machine, for this tree and for ``BASE`` (default
 30fbacb, the per-sample Pinocchio loop; exported with ``git archive``), each in a fresh
-process, best of 3 after a warm-up:
+process, best of 3 after a warm-up, the two trees' processes alternating ``ROUNDS`` times
+(the best of all kept: other jobs on the machine slow one run or the other):
 
 - ``ArmKinematics.ee_positions`` on 10 000 random Panda joint samples inside the limits;
 - ``descriptors.kinematics`` (forward kinematics and derivatives) of the six shipped
@@ -23,6 +24,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE = "30fbacb"
+ROUNDS = 3
 
 MEASURE = """
 import json, sys, time
@@ -76,8 +78,10 @@ def main() -> None:
         archive = subprocess.run(["git", "-C", str(ROOT), "archive", base],
                                  capture_output=True, check=True).stdout  # fmt: skip
         subprocess.run(["tar", "-x", "-C", folder], input=archive, check=True)
-        before = measure(Path(folder))
-    after = measure(ROOT)
+        runs = [(measure(Path(folder)), measure(ROOT)) for _ in range(ROUNDS)]
+    keys = ("ee_positions", "kinematics", "annotate", "files")
+    before = {key: min(run[0][key] for run in runs) for key in keys}
+    after = {key: min(run[1][key] for run in runs) for key in keys}
     print(f"| measure, best of 3 | before ({base}) | after | ratio |")
     print("|---|---|---|---|")
     rows = (

@@ -234,16 +234,16 @@ class ArmKinematics:
         """Forward kinematics of joint samples (N, >=dof) all at once: the end-effector
         frame's pose and the arm joints' origins, in the base frame.
 
-        Pinocchio's Python API computes one configuration per call (about 27 us each from
-        Python), so this composes the same transforms with numpy over all samples at
-        once, from Pinocchio's own model: each joint's placement in its parent
-        (``model.jointPlacements``), its type and axis, ``model.parents`` from the root
-        to the end-effector frame's joint, and the frame's placement in that joint. A
-        joint on that chain that is not an arm joint is held at its value in
-        :meth:`full_q`. It agrees with Pinocchio to rounding (1e-15). A chain with a
-        joint type other than revolute or prismatic (about x, y, z or any axis), or an
-        arm joint off the chain, falls back to Pinocchio's per-sample loop (same result,
-        slower)."""
+        Pinocchio's Python API computes one configuration per call (3 to 30 us a sample
+        from Python, with the reads of its results), so this composes the same transforms
+        with numpy over all samples at once, from Pinocchio's own model: each joint's
+        placement in its parent (``model.jointPlacements``), its type and axis,
+        ``model.parents`` from the root to the end-effector frame's joint, and the
+        frame's placement in that joint. A joint on that chain that is not an arm joint
+        is held at its value in :meth:`full_q`. It agrees with Pinocchio to rounding
+        (1e-15). A chain with a joint type other than revolute or prismatic (about x, y,
+        z or any axis), or an arm joint off the chain, falls back to Pinocchio's
+        per-sample loop (same result, slower)."""
         qs = np.atleast_2d(np.asarray(q_arm_rad, dtype=np.float64))[:, : self.dof]
         if self._chain is None:
             return self._chain_poses_loop(qs)
