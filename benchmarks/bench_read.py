@@ -10,11 +10,23 @@ reader. Also times the CRC-32 of every decompressed chunk alone: what checking t
 costs. Prints the best CPU time of each.
 
 Run with ``python benchmarks/bench_read.py [FILE] [--repeats R]``.
+
+``python benchmarks/bench_read.py --against COMMIT [--repeats R] [NAME ...]`` times
+``load_trajectory`` and ``read_recording`` on the named shipped recordings (default happy
+and arc-like-hesitant) with labanrec as it was at COMMIT (``git archive`` of its
+``labanrec/`` into a temporary folder) and with this tree, in two worker processes, one
+call at a time alternating between them; prints the best CPU time of R of each.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
+import os
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
 import zlib
 from collections.abc import Callable
@@ -59,12 +71,86 @@ def _decompressed_chunks(path: Path) -> list[bytes]:
     return out
 
 
+WORKER = """
+import sys, time
+import labanrec
+print(labanrec.__file__, file=sys.stderr)
+from labanrec.io.recording import read_recording
+from labanrec.io.trajectory import load_trajectory
+calls = {"load_trajectory": load_trajectory, "read_recording": read_recording}
+for line in sys.stdin:
+    name, path = line.split()
+    start = time.process_time()
+    calls[name](path)
+    print(time.process_time() - start, flush=True)
+"""
+
+
+class _Worker:
+    """A Python process importing labanrec from ``tree``, timing one call per request."""
+
+    def __init__(self, tree: Path) -> None:
+        env = dict(os.environ, PYTHONPATH=str(tree))
+        self.process = subprocess.Popen([sys.executable, "-c", WORKER], env=env, cwd=tree,
+                                        text=True, stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE)  # fmt: skip
+
+    def cpu_s(self, call: str, path: Path) -> float:
+        assert self.process.stdin is not None and self.process.stdout is not None
+        self.process.stdin.write(f"{call} {path}\n")
+        self.process.stdin.flush()
+        return float(self.process.stdout.readline())
+
+    def close(self) -> None:
+        assert self.process.stdin is not None
+        self.process.stdin.close()
+        self.process.wait()
+
+
+def _export(commit: str, folder: Path) -> None:
+    """``labanrec/`` as it was at ``commit``, written under ``folder``."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "labanrec"],
+                             capture_output=True, check=True).stdout  # fmt: skip
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(folder, filter="data")
+
+
+def against(commit: str, names: list[str], repeats: int) -> None:
+    """The before/after table of ``load_trajectory`` and ``read_recording``."""
+    calls = ("load_trajectory", "read_recording")
+    with tempfile.TemporaryDirectory() as folder:
+        _export(commit, Path(folder))
+        workers = {"before": _Worker(Path(folder)), "after": _Worker(ROOT)}
+        cases = [(call, ROOT / "recordings" / f"{name}.mcap") for name in names for call in calls]
+        best = {(w, c): float("inf") for w in workers for c in cases}
+        for case in cases:  # a first call of each, untimed (imports, caches)
+            for worker in workers.values():
+                worker.cpu_s(*case)
+        for _ in range(repeats):
+            for case in cases:
+                for key, worker in workers.items():
+                    best[key, case] = min(best[key, case], worker.cpu_s(*case))
+        for worker in workers.values():
+            worker.close()
+    print(f"best CPU time of {repeats}, before = {commit}, alternated call by call")
+    print("| recording | call | before ms | after ms | after / before |")
+    print("|---|---|---:|---:|---:|")
+    for call, path in cases:
+        before, after = best["before", (call, path)], best["after", (call, path)]
+        print(f"| {path.stem} | `{call}` | {before * 1000:.1f} | {after * 1000:.1f} "
+              f"| {after / before:.2f} |")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("file", nargs="?", type=Path, default=ROOT / "recordings" / "shy.mcap")
+    parser.add_argument("file", nargs="*", default=[])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--against", metavar="COMMIT")
     args = parser.parse_args()
-    path: Path = args.file
+    if args.against:
+        against(args.against, args.file or ["happy", "arc-like-hesitant"], args.repeats)
+        return
+    path = Path(args.file[0]) if args.file else ROOT / "recordings" / "shy.mcap"
     messages = len(load_trajectory(path).time_s)
     chunks = _decompressed_chunks(path)
     rows = [

@@ -15,8 +15,10 @@ Within one recording every message has the same frame id, joint names and array 
 every message has the same byte layout and only the stamp and the float64 data differ. The
 encoder therefore fills one constant template per batch and writes the stamps and arrays
 through strided numpy views; the decoder parses the first message carefully, then decodes
-all messages with the same layout with one ``numpy.frombuffer`` over the joined payloads and
-parses the rest one by one. The output is byte-identical to ``mcap_ros2``'s serializer.
+all messages with the same layout at once, as an (N, length) block gathered from the buffer
+that holds them (:func:`decode_joint_states_at`: a decompressed chunk, read without a
+``bytes`` object per message), and parses the rest one by one. The encoder's output is
+byte-identical to ``mcap_ros2``'s serializer.
 
 The other encoders work the same way: within a batch every TFMessage has the same frame
 names (so the same string padding), every PoseStamped or WrenchStamped the same frame id;
@@ -43,6 +45,7 @@ from labanrec.errors import InputError, RecordingFormatError
 FloatArray = npt.NDArray[np.float64]
 Int64Array = npt.NDArray[np.int64]
 UInt8Array = npt.NDArray[np.uint8]
+BoolArray = npt.NDArray[np.bool_]
 Payload = bytes | bytearray | memoryview
 
 TYPE_NAME = "sensor_msgs/msg/JointState"
@@ -762,12 +765,44 @@ def decode_pose_positions(payloads: Sequence[Payload]) -> FloatArray:
     return out
 
 
-def decode_joint_states(payloads: Sequence[Payload]) -> JointStateBatch:
-    """Decode a batch of CDR JointState payloads.
+def byte_rows(buffer: Payload, starts: Int64Array, length: int) -> UInt8Array | None:
+    """The byte runs ``buffer[start : start + length]`` as a read-only (N, length) view of
+    ``buffer`` when they are evenly spaced (records back to back in a chunk), else None.
 
-    Messages with the same length and the same non-data bytes (header, frame id, names,
-    counts, padding) as the first one are decoded together with one ``numpy.frombuffer``;
-    any other message is parsed on its own with every length bounds-checked.
+    The caller guarantees that every run lies inside ``buffer``.
+    """
+    n_rows = len(starts)
+    if n_rows == 0:
+        return None
+    first = int(starts[0])
+    data = np.frombuffer(buffer, dtype=np.uint8)[first:]
+    if n_rows == 1:
+        return data[:length].reshape(1, length)
+    steps = np.diff(starts)
+    step = int(steps[0])
+    if step <= 0 or not bool(np.all(steps == step)):
+        return None
+    return np.lib.stride_tricks.as_strided(
+        data, shape=(n_rows, length), strides=(step, 1), writeable=False
+    )
+
+
+def gather_rows(buffer: Payload, starts: Int64Array, length: int) -> UInt8Array:
+    """The byte runs ``buffer[start : start + length]`` as an (N, length) array: a view
+    where they are evenly spaced (:func:`byte_rows`), else a copy gathered by numpy.
+
+    The caller guarantees that every run lies inside ``buffer``.
+    """
+    rows = byte_rows(buffer, starts, length)
+    if rows is not None:
+        return rows
+    data = np.frombuffer(buffer, dtype=np.uint8)
+    return data[starts[:, None] + np.arange(length, dtype=np.int64)[None, :]]
+
+
+def decode_joint_states(payloads: Sequence[Payload]) -> JointStateBatch:
+    """Decode a batch of CDR JointState payloads (:func:`decode_joint_states_at` of the
+    payloads joined).
 
     Args:
         payloads: One CDR payload (header included) per message.
@@ -780,73 +815,156 @@ def decode_joint_states(payloads: Sequence[Payload]) -> JointStateBatch:
             frame id or the array widths change between messages.
     """
     items = [p if isinstance(p, bytes) else bytes(p) for p in payloads]
-    n_messages = len(items)
-    if n_messages == 0:
-        empty = np.zeros((0, 0), dtype=np.float64)
-        stamps = np.zeros(0, dtype=np.int64)
-        _read_only(empty)
-        _read_only(stamps)
-        return JointStateBatch(stamps, (), empty, empty, empty)
+    lengths = np.fromiter(map(len, items), dtype=np.int64, count=len(items))
+    ends = np.cumsum(lengths)
+    return decode_joint_states_at(b"".join(items), ends - lengths, ends)
 
-    first = _parse_one(items[0], 0)
-    layout = first.layout
-    length = len(layout.template)
-    order = "<" if layout.template[1] == 1 else ">"
 
-    stamps = np.empty(n_messages, dtype=np.int64)
-    outputs = tuple(np.empty((n_messages, w), dtype=np.float64) for w in layout.widths)
+def decode_joint_states_at(buffer: bytes, starts: Int64Array, ends: Int64Array) -> JointStateBatch:
+    """Decode the CDR JointState payloads ``buffer[starts[i] : ends[i]]`` (a decompressed
+    chunk and where its messages of one channel lie), without copying them out one by one:
+    :meth:`JointStateDecoder.decode_at` of a new decoder.
 
-    lengths = np.fromiter(map(len, items), dtype=np.int64, count=n_messages)
-    same_length = lengths == length
-    if same_length.all():
-        rows = np.arange(n_messages)
-        joined = b"".join(items)
-    else:
-        rows = np.flatnonzero(same_length)
-        joined = b"".join([items[i] for i in rows])
-    block = np.frombuffer(joined, dtype=np.uint8).reshape(rows.shape[0], length)
+    Raises:
+        ValueError: ``starts`` and ``ends`` are not payloads inside ``buffer``.
+        RecordingFormatError: A payload is truncated or malformed, or the joint names, the
+            frame id or the array widths change between messages.
+    """
+    return JointStateDecoder().decode_at(buffer, starts, ends)
+
+
+def _empty_batch() -> JointStateBatch:
+    empty = np.zeros((0, 0), dtype=np.float64)
+    stamps = np.zeros(0, dtype=np.int64)
+    _read_only(empty)
+    _read_only(stamps)
+    return JointStateBatch(stamps, (), empty, empty, empty)
+
+
+def _structure_matches(block: UInt8Array, layout: _Layout) -> BoolArray | None:
+    """Which rows of ``block`` have the non-data bytes of ``layout``'s template; None
+    when all do (the common case, checked on whole columns first)."""
     template = np.frombuffer(layout.template, dtype=np.uint8)
-    matches = np.ones(rows.shape[0], dtype=bool)
+    matches: BoolArray | None = None
     for start, stop in layout.structure_spans():
-        matches &= (block[:, start:stop] == template[start:stop]).all(axis=1)
+        equal = block[:, start:stop] == template[start:stop]
+        if not equal.all():
+            rows = equal.all(axis=1)
+            matches = rows if matches is None else matches & rows
+    return matches
 
-    fast = block if matches.all() else block[matches]
-    fast_rows = rows[matches]
-    sec = fast[:, 4:8].view(order + "i4")[:, 0].astype(np.int64)
-    nanosec = fast[:, 8:12].view(order + "u4")[:, 0].astype(np.int64)
-    stamps[fast_rows] = sec * NS_PER_S + nanosec
-    for output, offset, width in zip(outputs, layout.data_offsets, layout.widths, strict=True):
-        if width:
-            output[fast_rows] = fast[:, offset : offset + 8 * width].view(order + "f8")
 
-    slow = np.ones(n_messages, dtype=bool)
-    slow[fast_rows] = False
-    for index in np.flatnonzero(slow).tolist():
-        parsed = _parse_one(items[index], index)
-        if parsed.names != first.names:
-            raise RecordingFormatError(
-                f"joint names change between messages (message 0 has {len(first.names)}, "
-                f"message {index} has {len(parsed.names)}: {list(parsed.names)!r:.200})"
-            )
-        if parsed.frame_id != first.frame_id:
-            raise RecordingFormatError(
-                f"header.frame_id changes between messages (message 0 has "
-                f"{first.frame_id!r}, message {index} has {parsed.frame_id!r})"
-            )
-        if parsed.layout.widths != layout.widths:
-            raise RecordingFormatError(
-                f"array widths (position, velocity, effort) change between messages "
-                f"(message 0 has {layout.widths}, message {index} has {parsed.layout.widths})"
-            )
-        stamps[index] = parsed.stamp_ns
-        for output, array in zip(outputs, parsed.arrays, strict=True):
-            output[index] = array
+class JointStateDecoder:
+    """Decodes the batches of JointState messages of one channel.
 
-    for result in (stamps, *outputs):
-        _read_only(result)
-    return JointStateBatch(
-        stamps, first.names, outputs[0], outputs[1], outputs[2], frame_id=first.frame_id
-    )
+    In each batch the first message is parsed carefully; messages with its length and the
+    same non-data bytes (header, frame id, names, counts, padding) are gathered from the
+    buffer into one (N, length) block (a strided view where they are evenly spaced) and
+    decoded together; any other message is sliced out and parsed on its own with every
+    length bounds-checked. A batch whose first message has the layout of the previous
+    batch's first message (the same length and non-data bytes: parsing it again would find
+    the same names, frame id and offsets) reuses that parse.
+    """
+
+    def __init__(self) -> None:
+        self._first: _Parsed | None = None
+
+    def _first_of(self, buffer: bytes, start: int, end: int) -> _Parsed:
+        known = self._first
+        if known is not None and end - start == len(known.layout.template):
+            template = known.layout.template
+            if all(
+                buffer[start + a : start + b] == template[a:b]
+                for a, b in known.layout.structure_spans()
+            ):
+                return known
+        self._first = _parse_one(buffer[start:end], 0)
+        return self._first
+
+    def decode_at(self, buffer: bytes, starts: Int64Array, ends: Int64Array) -> JointStateBatch:
+        """Decode the payloads ``buffer[starts[i] : ends[i]]``, as the class says.
+
+        Args:
+            buffer: The bytes holding the payloads.
+            starts: Where each payload starts in ``buffer`` (N,), int64.
+            ends: Where each ends (N,), int64; ``0 <= starts <= ends <= len(buffer)``.
+
+        Returns:
+            The messages as arrays, in input order.
+
+        Raises:
+            ValueError: ``starts`` and ``ends`` are not payloads inside ``buffer``.
+            RecordingFormatError: A payload is truncated or malformed, or the joint names,
+                the frame id or the array widths change between messages.
+        """
+        starts = np.asarray(starts, dtype=np.int64)
+        ends = np.asarray(ends, dtype=np.int64)
+        n_messages = len(starts)
+        if starts.shape != (n_messages,) or ends.shape != (n_messages,):
+            raise ValueError("starts and ends must be one-dimensional arrays of one length")
+        if n_messages == 0:
+            return _empty_batch()
+        if int(starts.min()) < 0 or int(ends.max()) > len(buffer) or bool(np.any(ends < starts)):
+            raise ValueError("a payload lies outside the buffer")
+
+        first = self._first_of(buffer, int(starts[0]), int(ends[0]))
+        layout = first.layout
+        length = len(layout.template)
+        order = "<" if layout.template[1] == 1 else ">"
+
+        stamps = np.empty(n_messages, dtype=np.int64)
+        outputs = tuple(np.empty((n_messages, w), dtype=np.float64) for w in layout.widths)
+
+        same_length = (ends - starts) == length
+        every = bool(same_length.all())
+        rows = np.arange(n_messages) if every else np.flatnonzero(same_length)
+        block = gather_rows(buffer, starts[rows], length)
+        matches = _structure_matches(block, layout)
+        fast = block if matches is None else block[matches]
+        fast_rows: slice | Int64Array = rows if matches is None else rows[matches]
+        if every and matches is None:
+            fast_rows = slice(None)
+        sec = fast[:, 4:8].view(order + "i4")[:, 0].astype(np.int64)
+        nanosec = fast[:, 8:12].view(order + "u4")[:, 0].astype(np.int64)
+        stamps[fast_rows] = sec * NS_PER_S + nanosec
+        for output, offset, width in zip(outputs, layout.data_offsets, layout.widths, strict=True):
+            if width:
+                output[fast_rows] = fast[:, offset : offset + 8 * width].view(order + "f8")
+
+        if not isinstance(fast_rows, slice):
+            slow = np.ones(n_messages, dtype=bool)
+            slow[fast_rows] = False
+            for index in np.flatnonzero(slow).tolist():
+                parsed = _parse_one(buffer[int(starts[index]) : int(ends[index])], index)
+                _check_same(first, parsed, index)
+                stamps[index] = parsed.stamp_ns
+                for output, array in zip(outputs, parsed.arrays, strict=True):
+                    output[index] = array
+
+        for result in (stamps, *outputs):
+            _read_only(result)
+        return JointStateBatch(
+            stamps, first.names, outputs[0], outputs[1], outputs[2], frame_id=first.frame_id
+        )
+
+
+def _check_same(first: _Parsed, parsed: _Parsed, index: int) -> None:
+    """Raise unless message ``index`` has the first message's names, frame id and widths."""
+    if parsed.names != first.names:
+        raise RecordingFormatError(
+            f"joint names change between messages (message 0 has {len(first.names)}, "
+            f"message {index} has {len(parsed.names)}: {list(parsed.names)!r:.200})"
+        )
+    if parsed.frame_id != first.frame_id:
+        raise RecordingFormatError(
+            f"header.frame_id changes between messages (message 0 has "
+            f"{first.frame_id!r}, message {index} has {parsed.frame_id!r})"
+        )
+    if parsed.layout.widths != first.layout.widths:
+        raise RecordingFormatError(
+            f"array widths (position, velocity, effort) change between messages "
+            f"(message 0 has {first.layout.widths}, message {index} has {parsed.layout.widths})"
+        )
 
 
 def decode_string(payload: bytes, *, path: str | Path | None = None) -> str:

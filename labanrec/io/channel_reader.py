@@ -7,9 +7,12 @@ and :func:`labanrec.io.recording.read_recording`) goes through :func:`iter_chann
 - **Indexed path.** mcap's Python reader parses every record of every chunk in Python
   (about 14 us a message). A 1 kHz JointState channel needs better: this reader uses the
   summary's chunk indexes and each chunk's message index for the wanted channel,
-  decompresses only the chunks that hold it (zstd or lz4 in C), and slices the message
-  payloads out of the decompressed chunk with numpy. Chunks are read one at a time, so
-  memory holds one chunk and the payloads of the batch being decoded.
+  decompresses only the chunks that hold it (zstd or lz4 in C), and finds where the
+  message payloads lie in the decompressed chunk with numpy: a batch
+  (:class:`MessageBatch`) is the chunk and those positions, and the JointState decoder
+  reads the payloads from it in place (:func:`labanrec.io.cdr.decode_joint_states_at`),
+  without a ``bytes`` object per message. Chunks are read one at a time, so memory holds
+  one chunk and the batch being decoded.
 - **Checks.** Every chunk read has its decompressed size and, when the writer stored one
   (non-zero), its CRC-32 (``zlib.crc32`` of the decompressed records against
   ``Chunk.uncompressed_crc``) checked. Every message index must be the record of its
@@ -30,7 +33,8 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -46,8 +50,6 @@ from labanrec.io.cdr import JointStateBatch
 
 Int64Array = npt.NDArray[np.int64]
 UInt64Array = npt.NDArray[np.uint64]
-Batch = tuple[Int64Array, list[bytes]]
-"""Log times (N,) int64 ns and the N payloads, in file order."""
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_CHUNK = 0x06
@@ -84,6 +86,46 @@ def read_failure(path: Path, exc: BaseException) -> RecordingFormatError:
     lines = str(exc).strip().splitlines()
     detail = f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
     return RecordingFormatError(f"corrupt or truncated MCAP file ({detail})", path=path)
+
+
+@dataclass(frozen=True, eq=False)
+class MessageBatch:
+    """Messages of one channel, in file order: their log times and where each payload lies
+    in ``buffer`` (a decompressed chunk on the indexed path, the payloads joined on the
+    fallback path).
+
+    Attributes:
+        log_times_ns: Log times (N,), int64 ns.
+        buffer: The bytes holding the payloads.
+        starts: Where each payload starts in ``buffer`` (N,), int64.
+        ends: Where each ends (N,), int64 (checked to lie inside ``buffer``).
+    """
+
+    log_times_ns: Int64Array
+    buffer: bytes
+    starts: Int64Array
+    ends: Int64Array
+
+    @classmethod
+    def of_payloads(cls, log_times_ns: Int64Array, payloads: Sequence[bytes]) -> MessageBatch:
+        """The batch of these payloads (joined into one buffer)."""
+        lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+        ends = np.cumsum(lengths)
+        return cls(log_times_ns, b"".join(payloads), ends - lengths, ends)
+
+    def __len__(self) -> int:
+        """Number of messages."""
+        return int(self.log_times_ns.shape[0])
+
+    def payloads(self) -> list[bytes]:
+        """The payloads as ``bytes`` objects (for small channels and per-message parsing)."""
+        buffer = self.buffer
+        return [buffer[a:b] for a, b in zip(self.starts.tolist(), self.ends.tolist(), strict=True)]
+
+
+def _empty_batch() -> MessageBatch:
+    none = np.zeros(0, dtype=np.int64)
+    return MessageBatch(none, b"", none, none)
 
 
 # --------------------------------------------------------------------- indexed path
@@ -219,14 +261,14 @@ def _slice_messages(
     entries: tuple[UInt64Array, UInt64Array, npt.NDArray[np.uint16]],
     path: Path,
     where: str,
-) -> Batch:
-    """Log times and payloads of the indexed message records of a chunk, in file order.
+) -> MessageBatch:
+    """The indexed message records of a chunk, in file order.
 
     ``entries`` are the message indexes' log times, chunk offsets and channel ids.
     """
     index_times, offsets, index_channels = entries
     if len(offsets) == 0:
-        return np.zeros(0, dtype=np.int64), []
+        return _empty_batch()
     size = len(chunk)
     if int(offsets.max()) + 9 + _MESSAGE_HEADER > size:
         raise RecordingFormatError(f"{where}: a message index points outside it", path=path)
@@ -234,8 +276,7 @@ def _slice_messages(
     off = offsets[order].astype(np.int64)
     if np.any(np.diff(off) == 0):
         raise RecordingFormatError(f"{where}: two index entries at one message", path=path)
-    buf = np.frombuffer(chunk, dtype=np.uint8)
-    heads = buf[off[:, None] + np.arange(9 + _MESSAGE_HEADER)[None, :]]
+    heads = cdr.gather_rows(chunk, off, 9 + _MESSAGE_HEADER)
     if np.any(heads[:, 0] != _OP_MESSAGE):
         raise RecordingFormatError(
             f"{where}: a message index points at a record that is not a message", path=path
@@ -258,21 +299,18 @@ def _slice_messages(
         )
     if np.any(log_times > np.iinfo(np.int64).max):
         raise RecordingFormatError(f"{where}: a log time exceeds 2**63 ns", path=path)
-    starts = off + 9 + _MESSAGE_HEADER
-    return log_times.astype(np.int64), [
-        chunk[a:b] for a, b in zip(starts.tolist(), ends.tolist(), strict=True)
-    ]
+    return MessageBatch(log_times.astype(np.int64), chunk, off + 9 + _MESSAGE_HEADER, ends)
 
 
 def _indexed_batches(
     path: Path, stream: IO[bytes], summary: Any, channel_ids: set[int]
-) -> Iterator[Batch] | None:
+) -> Iterator[MessageBatch] | None:
     """Per-chunk batches of the channels, from the indexes; None without indexes."""
     indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     if not indexes or any(not c.message_index_offsets for c in indexes):
         return None
 
-    def generate() -> Iterator[Batch]:
+    def generate() -> Iterator[MessageBatch]:
         for index in indexes:
             wanted = sorted(c for c in channel_ids if c in index.message_index_offsets)
             if not wanted:
@@ -295,7 +333,7 @@ def _indexed_batches(
 # -------------------------------------------------------------------- fallback path
 
 
-def _linear_batches(path: Path, stream: IO[bytes], topic: str) -> Iterator[Batch]:
+def _linear_batches(path: Path, stream: IO[bytes], topic: str) -> Iterator[MessageBatch]:
     """Batches of ``topic`` from mcap's linear reader, CRCs checked, in file order."""
     stream.seek(0)
     reader = NonSeekingReader(stream, validate_crcs=True)
@@ -317,10 +355,10 @@ def _linear_batches(path: Path, stream: IO[bytes], topic: str) -> Iterator[Batch
         times.append(message.log_time)
         payloads.append(bytes(message.data))
         if len(payloads) >= FALLBACK_BATCH:
-            yield np.array(times, dtype=np.int64), payloads
+            yield MessageBatch.of_payloads(np.array(times, dtype=np.int64), payloads)
             times, payloads = [], []
     if payloads:
-        yield np.array(times, dtype=np.int64), payloads
+        yield MessageBatch.of_payloads(np.array(times, dtype=np.int64), payloads)
 
 
 # ------------------------------------------------------------------------- reading
@@ -367,8 +405,8 @@ def _expected_count(summary: Any, channel_ids: set[int]) -> int | None:
     return sum(int(counts[c]) for c in channel_ids)
 
 
-def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[Batch]:
-    """The messages of one channel as batches of (log times, payloads), in file order.
+def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[MessageBatch]:
+    """The messages of one channel as batches (a chunk's at a time), in file order.
 
     Checked as the module docstring says; put them in log-time order with
     :func:`log_time_order`.
@@ -397,7 +435,7 @@ def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[Batch]:
             batches = _indexed_batches(path, stream, summary, channel_ids)
             count = 0
             for batch in batches if batches is not None else _linear_batches(path, stream, topic):
-                count += len(batch[1])
+                count += len(batch)
                 yield batch
             expected = _expected_count(summary, channel_ids)
             if expected is not None and count != expected:
@@ -418,11 +456,14 @@ def log_time_order(log_times_ns: Int64Array) -> Int64Array | None:
     return np.argsort(log_times_ns, kind="stable")
 
 
-def read_channel(path: Path, topic: str, type_name: str) -> Batch:
-    """All messages of one channel in log-time order (for small channels)."""
+def read_channel(path: Path, topic: str, type_name: str) -> tuple[Int64Array, list[bytes]]:
+    """All messages of one channel in log-time order (for small channels): their log times
+    (N,) int64 ns and payloads."""
     parts = list(iter_channel(path, topic, type_name))
-    times = np.concatenate([t for t, _ in parts]) if parts else np.zeros(0, dtype=np.int64)
-    payloads = [p for _, batch in parts for p in batch]
+    times = (
+        np.concatenate([b.log_times_ns for b in parts]) if parts else np.zeros(0, dtype=np.int64)
+    )
+    payloads = [p for batch in parts for p in batch.payloads()]
     order = log_time_order(times)
     if order is None:
         return times, payloads
@@ -438,11 +479,12 @@ def iter_joint_states(path: Path, topic: str) -> Iterator[tuple[Int64Array, Join
         RecordingFormatError: as :func:`iter_channel`, or a malformed message.
     """
     first: JointStateBatch | None = None
-    for log_times, payloads in iter_channel(path, topic, JOINT_STATE_TYPE):
-        if not payloads:
+    decoder = cdr.JointStateDecoder()
+    for messages in iter_channel(path, topic, JOINT_STATE_TYPE):
+        if not len(messages):
             continue
         try:
-            batch = cdr.decode_joint_states(payloads)
+            batch = decoder.decode_at(messages.buffer, messages.starts, messages.ends)
         except RecordingFormatError as exc:
             raise RecordingFormatError(f"{topic}: {exc.message}", path=path) from None
         if first is None:
@@ -453,4 +495,4 @@ def iter_joint_states(path: Path, topic: str) -> Iterator[tuple[Int64Array, Join
             raise RecordingFormatError(
                 f"{topic}: joint names, frame id or widths change between messages", path=path
             )
-        yield log_times, batch
+        yield messages.log_times_ns, batch

@@ -565,9 +565,9 @@ def _read_mcap_storage(
     log_ns: list[int] = []
     payloads: list[bytes] = []
     for file in files:
-        for log_times, data in iter_channel(file, topic, JOINT_STATE):
-            log_ns.extend(log_times.tolist())
-            payloads.extend(data)
+        for batch in iter_channel(file, topic, JOINT_STATE):
+            log_ns.extend(batch.log_times_ns.tolist())
+            payloads.extend(batch.payloads())
     times = np.asarray(log_ns, dtype=np.int64)
     order = np.argsort(times, kind="stable")
     if np.any(order != np.arange(len(order))):
