@@ -43,6 +43,7 @@ import numpy.typing as npt
 import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+from mcap.summary import Summary
 
 from labanrec.errors import RecordingFormatError
 from labanrec.io import cdr
@@ -303,7 +304,7 @@ def _slice_messages(
 
 
 def _indexed_batches(
-    path: Path, stream: IO[bytes], summary: Any, channel_ids: set[int]
+    path: Path, stream: IO[bytes], summary: Summary, channel_ids: set[int]
 ) -> Iterator[MessageBatch] | None:
     """Per-chunk batches of the channels, from the indexes; None without indexes."""
     indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
@@ -368,7 +369,7 @@ def _type_matches(schema: Any, type_name: str) -> bool:
     return schema is not None and schema.name in (type_name, type_name.replace("/msg/", "/"))
 
 
-def _channels_of(path: Path, summary: Any, topic: str, type_name: str) -> list[Any]:
+def _channels_of(path: Path, summary: Summary, topic: str, type_name: str) -> list[Any]:
     """The channels of ``topic``, checked to be CDR channels of ``type_name``."""
     channels = [c for c in summary.channels.values() if c.topic == topic]
     if not channels:
@@ -398,14 +399,16 @@ def _channels_of(path: Path, summary: Any, topic: str, type_name: str) -> list[A
     return channels
 
 
-def _expected_count(summary: Any, channel_ids: set[int]) -> int | None:
+def _expected_count(summary: Summary, channel_ids: set[int]) -> int | None:
     counts = summary.statistics.channel_message_counts if summary.statistics else {}
     if not counts or any(c not in counts for c in channel_ids):
         return None
     return sum(int(counts[c]) for c in channel_ids)
 
 
-def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[MessageBatch]:
+def iter_channel(
+    path: Path, topic: str, type_name: str, *, summary: Summary | None = None
+) -> Iterator[MessageBatch]:
     """The messages of one channel as batches (a chunk's at a time), in file order.
 
     Checked as the module docstring says; put them in log-time order with
@@ -415,6 +418,8 @@ def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[MessageBatc
         path: An MCAP file with a summary section.
         topic: The channel's topic (several channels may share it).
         type_name: The ROS 2 type its schema must name (``pkg/msg/Type`` or ``pkg/Type``).
+        summary: The file's summary section when the caller has read it already (one read
+            of a file reads it once); None reads it here.
 
     Raises:
         RecordingFormatError: unreadable, damaged or unfinished file, no such channel,
@@ -424,8 +429,9 @@ def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[MessageBatc
         with open(path, "rb") as stream:
             if stream.read(len(MAGIC)) != MAGIC:
                 raise RecordingFormatError("not an MCAP file (wrong magic bytes)", path=path)
-            stream.seek(0)
-            summary = make_reader(stream).get_summary()
+            if summary is None:
+                stream.seek(0)
+                summary = make_reader(stream).get_summary()
             if summary is None:
                 raise RecordingFormatError(
                     "has no summary section (unfinished recording: try labanrec recover)",
@@ -456,10 +462,12 @@ def log_time_order(log_times_ns: Int64Array) -> Int64Array | None:
     return np.argsort(log_times_ns, kind="stable")
 
 
-def read_channel(path: Path, topic: str, type_name: str) -> tuple[Int64Array, list[bytes]]:
+def read_channel(
+    path: Path, topic: str, type_name: str, *, summary: Summary | None = None
+) -> tuple[Int64Array, list[bytes]]:
     """All messages of one channel in log-time order (for small channels): their log times
-    (N,) int64 ns and payloads."""
-    parts = list(iter_channel(path, topic, type_name))
+    (N,) int64 ns and payloads (``summary``: as :func:`iter_channel`)."""
+    parts = list(iter_channel(path, topic, type_name, summary=summary))
     times = (
         np.concatenate([b.log_times_ns for b in parts]) if parts else np.zeros(0, dtype=np.int64)
     )
@@ -470,8 +478,11 @@ def read_channel(path: Path, topic: str, type_name: str) -> tuple[Int64Array, li
     return times[order], [payloads[i] for i in order.tolist()]
 
 
-def iter_joint_states(path: Path, topic: str) -> Iterator[tuple[Int64Array, JointStateBatch]]:
-    """Decoded JointState batches of ``topic``: (log times, messages), in file order.
+def iter_joint_states(
+    path: Path, topic: str, *, summary: Summary | None = None
+) -> Iterator[tuple[Int64Array, JointStateBatch]]:
+    """Decoded JointState batches of ``topic``: (log times, messages), in file order
+    (``summary``: as :func:`iter_channel`).
 
     Every batch has the same joint names, frame id and field widths.
 
@@ -480,7 +491,7 @@ def iter_joint_states(path: Path, topic: str) -> Iterator[tuple[Int64Array, Join
     """
     first: JointStateBatch | None = None
     decoder = cdr.JointStateDecoder()
-    for messages in iter_channel(path, topic, JOINT_STATE_TYPE):
+    for messages in iter_channel(path, topic, JOINT_STATE_TYPE, summary=summary):
         if not len(messages):
             continue
         try:

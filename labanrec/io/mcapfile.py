@@ -1495,13 +1495,9 @@ def _payloads(chunk: bytes, starts: npt.NDArray[np.int64], ends: npt.NDArray[np.
     bytes long and evenly spaced (records back to back), else a list."""
     sizes = ends - starts
     if len(sizes) > 1 and bool(np.all(sizes == sizes[0])):
-        steps = np.diff(starts)
-        if bool(np.all(steps == steps[0])):
-            first, step, width = int(starts[0]), int(steps[0]), int(sizes[0])
-            buf = np.frombuffer(chunk, dtype=np.uint8)
-            return np.lib.stride_tricks.as_strided(
-                buf[first:], shape=(len(sizes), width), strides=(step, 1), writeable=False
-            )
+        rows = cdr.byte_rows(chunk, starts, int(sizes[0]))
+        if rows is not None:
+            return rows
     return [chunk[a:b] for a, b in zip(starts.tolist(), ends.tolist(), strict=True)]
 
 

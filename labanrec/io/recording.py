@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from mcap.summary import Summary
 
 from labanrec.errors import InputError
 from labanrec.io import cdr, mcapfile
@@ -116,16 +117,19 @@ class Recording:
         return sha256_of(self.path)
 
 
-def robot_description_of(path: Path, channels: Mapping[str, str]) -> str | None:
+def robot_description_of(
+    path: Path, channels: Mapping[str, str], *, summary: Summary | None = None
+) -> str | None:
     """The URDF text of a file's ``/robot_description`` (its first message), or None.
 
     Args:
         path: The file.
         channels: Its channels, topic -> message type.
+        summary: Its summary section when already read, else None.
     """
     if channels.get(ROBOT_DESCRIPTION_TOPIC) not in (STRING_TYPE, "std_msgs/String"):
         return None
-    _log_times, payloads = read_channel(path, ROBOT_DESCRIPTION_TOPIC, STRING_TYPE)
+    _log_times, payloads = read_channel(path, ROBOT_DESCRIPTION_TOPIC, STRING_TYPE, summary=summary)
     return cdr.decode_string(payloads[0], path=path) if payloads else None
 
 
@@ -171,11 +175,15 @@ def resolve_arm(
                          "the arm)", path=path) from None  # fmt: skip
 
 
-def _channels_of(path: Path) -> dict[str, str]:
-    """Each topic of the file and its schema's name (from the summary)."""
+def _summary_of(path: Path) -> Summary:
+    """The file's summary section, read once for everything a read of the file reads."""
     if not path.exists():
         raise InputError("no such file", path=path)
-    found = mcapfile.summary(path)
+    return mcapfile.summary(path)
+
+
+def _channels_in(found: Summary) -> dict[str, str]:
+    """Each topic of a file and its schema's name (from its summary)."""
     return {
         c.topic: (s.name if (s := found.schemas.get(c.schema_id)) is not None else "")
         for c in found.channels.values()
@@ -192,8 +200,9 @@ def arm_of_file(path: str | Path, *, topic: str = "/joint_states", arm: Arm | No
             /robot_description labanrec will not read.
     """
     path = Path(path)
-    channels = _channels_of(path)
-    description = robot_description_of(path, channels)
+    found = _summary_of(path)
+    channels = _channels_in(found)
+    description = robot_description_of(path, channels, summary=found)
     resolved = resolve_arm(path, description, arm, topic=topic, channels=channels)
     return resolved or _arm_by_names(path, topic, channels) or default_arm()
 
@@ -214,10 +223,11 @@ def read_recording(
         RecordingFormatError: not a readable MCAP, no such channel, malformed messages.
     """
     path = Path(path)
-    channels = _channels_of(path)
-    description = robot_description_of(path, channels)
+    found = _summary_of(path)
+    channels = _channels_in(found)
+    description = robot_description_of(path, channels, summary=found)
     chosen = resolve_arm(path, description, arm, topic=topic, channels=channels)
-    trajectory = load_trajectory(path, topic=topic, joints=joints, arm=chosen)
+    trajectory = load_trajectory(path, topic=topic, joints=joints, arm=chosen, summary=found)
     metadata = mcapfile.read_metadata(path)
     waypoints, names = waypoints_of(metadata)
     return Recording(

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from mcap.summary import Summary
 
 from labanrec.errors import InputError, RecordingFormatError
 from labanrec.io.channel_reader import iter_joint_states, log_time_order
@@ -257,11 +258,14 @@ def load_trajectory(
     topic: str = "/joint_states",
     joints: Sequence[str] | None = None,
     arm: Arm | None = None,
+    summary: Summary | None = None,
 ) -> JointTrajectory:
     """Stream the joints of ``arm`` (None: the built-in arm the names match, else the
     default) from a JointState channel, in log-time order.
 
     Messages out of log-time order are sorted (stably); see the module docstring.
+    ``summary``: the file's summary section when the caller has read it already (as
+    :func:`labanrec.io.recording.read_recording` has), else None.
 
     Raises:
         RecordingFormatError: not a readable MCAP, damaged (a chunk CRC or a message index
@@ -276,7 +280,7 @@ def load_trajectory(
     arms: list[FloatArray] = []
     fingers: list[FloatArray] = []
     layout: dict[str, Any] = {}
-    for log_times_ns, batch in iter_joint_states(path, topic):
+    for log_times_ns, batch in iter_joint_states(path, topic, summary=summary):
         if not layout:
             if arm is None:
                 arm = infer_arm(batch.names) or default_arm()
