@@ -74,7 +74,7 @@ def _decompressed_chunks(path: Path) -> list[bytes]:
 WORKER = """
 import sys, time
 import labanrec
-print(labanrec.__file__, file=sys.stderr)
+print(labanrec.__file__, flush=True)
 from labanrec.io.recording import read_recording
 from labanrec.io.trajectory import load_trajectory
 calls = {"load_trajectory": load_trajectory, "read_recording": read_recording}
@@ -94,6 +94,8 @@ class _Worker:
         self.process = subprocess.Popen([sys.executable, "-c", WORKER], env=env, cwd=tree,
                                         text=True, stdin=subprocess.PIPE,
                                         stdout=subprocess.PIPE)  # fmt: skip
+        assert self.process.stdout is not None
+        self.package = self.process.stdout.readline().strip()
 
     def cpu_s(self, call: str, path: Path) -> float:
         assert self.process.stdin is not None and self.process.stdout is not None
@@ -132,7 +134,9 @@ def against(commit: str, names: list[str], repeats: int) -> None:
                     best[key, case] = min(best[key, case], worker.cpu_s(*case))
         for worker in workers.values():
             worker.close()
+        packages = {key: worker.package for key, worker in workers.items()}
     print(f"best CPU time of {repeats}, before = {commit}, alternated call by call")
+    print(f"before: {packages['before']}; after: {packages['after']}")
     print("| recording | call | before ms | after ms | after / before |")
     print("|---|---|---:|---:|---:|")
     for call, path in cases:

@@ -4,7 +4,8 @@
 (labanrec's own, or a real robot's ``ros2 bag record``) through the one channel reader
 (:func:`labanrec.io.channel_reader.iter_joint_states`: chunk CRCs and message indexes
 checked, a damaged file is an error, never wrong data), a chunk at a time, decoding
-fixed-layout batches at once (:func:`labanrec.io.cdr.decode_joint_states`) and keeping
+fixed-layout batches at once in the decompressed chunk
+(:class:`labanrec.io.cdr.JointStateDecoder`) and keeping
 only the arm's joints (and its held joints, the Panda's fingers, when present): memory
 grows with the samples kept, not with the payloads. The samples are put in log-time order
 (a stable sort, as :func:`labanrec.io.mcapfile.read_joint_states` does). Joints are
