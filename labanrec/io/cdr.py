@@ -774,17 +774,15 @@ def byte_rows(buffer: Payload, starts: Int64Array, length: int) -> UInt8Array | 
     n_rows = len(starts)
     if n_rows == 0:
         return None
-    first = int(starts[0])
-    data = np.frombuffer(buffer, dtype=np.uint8)[first:]
-    if n_rows == 1:
-        return data[:length].reshape(1, length)
-    steps = np.diff(starts)
-    step = int(steps[0])
-    if step <= 0 or not bool(np.all(steps == step)):
+    steps = starts[1:] - starts[:-1]
+    step = int(steps[0]) if n_rows > 1 else length
+    if step <= 0 or not bool((steps == step).all()):
         return None
-    return np.lib.stride_tricks.as_strided(
-        data, shape=(n_rows, length), strides=(step, 1), writeable=False
+    rows: UInt8Array = np.ndarray(
+        (n_rows, length), dtype=np.uint8, buffer=buffer, offset=int(starts[0]), strides=(step, 1)
     )
+    rows.setflags(write=False)
+    return rows
 
 
 def gather_rows(buffer: Payload, starts: Int64Array, length: int) -> UInt8Array:
@@ -904,7 +902,7 @@ class JointStateDecoder:
             raise ValueError("starts and ends must be one-dimensional arrays of one length")
         if n_messages == 0:
             return _empty_batch()
-        if int(starts.min()) < 0 or int(ends.max()) > len(buffer) or bool(np.any(ends < starts)):
+        if int(starts.min()) < 0 or int(ends.max()) > len(buffer) or bool((ends < starts).any()):
             raise ValueError("a payload lies outside the buffer")
 
         first = self._first_of(buffer, int(starts[0]), int(ends[0]))

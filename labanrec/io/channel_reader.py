@@ -275,30 +275,30 @@ def _slice_messages(
         raise RecordingFormatError(f"{where}: a message index points outside it", path=path)
     order = np.argsort(offsets, kind="stable")
     off = offsets[order].astype(np.int64)
-    if np.any(np.diff(off) == 0):
+    if (off[1:] == off[:-1]).any():
         raise RecordingFormatError(f"{where}: two index entries at one message", path=path)
     heads = cdr.gather_rows(chunk, off, 9 + _MESSAGE_HEADER)
-    if np.any(heads[:, 0] != _OP_MESSAGE):
+    if (heads[:, 0] != _OP_MESSAGE).any():
         raise RecordingFormatError(
             f"{where}: a message index points at a record that is not a message", path=path
         )
     lengths = heads[:, 1:9].copy().view("<u8").reshape(-1)
     channels = heads[:, 9:11].copy().view("<u2").reshape(-1)
     log_times = heads[:, 15:23].copy().view("<u8").reshape(-1)
-    if np.any(lengths < _MESSAGE_HEADER) or np.any(lengths > size):
+    if (lengths < _MESSAGE_HEADER).any() or (lengths > size).any():
         raise RecordingFormatError(f"{where}: a message record overruns it", path=path)
     ends = off + 9 + lengths.astype(np.int64)
-    if np.any(ends > size) or np.any(ends[:-1] > off[1:]):
+    if (ends > size).any() or (ends[:-1] > off[1:]).any():
         raise RecordingFormatError(f"{where}: a message record overruns it", path=path)
-    if np.any(channels != index_channels[order]):
+    if (channels != index_channels[order]).any():
         raise RecordingFormatError(
             f"{where}: a message index points at another channel's message", path=path
         )
-    if np.any(log_times != index_times[order]):
+    if (log_times != index_times[order]).any():
         raise RecordingFormatError(
             f"{where}: a message index disagrees with the message's log time", path=path
         )
-    if np.any(log_times > np.iinfo(np.int64).max):
+    if (log_times > np.iinfo(np.int64).max).any():
         raise RecordingFormatError(f"{where}: a log time exceeds 2**63 ns", path=path)
     return MessageBatch(log_times.astype(np.int64), chunk, off + 9 + _MESSAGE_HEADER, ends)
 
