@@ -109,7 +109,8 @@ class _Layout:
     data_offsets: tuple[int, int, int]
     widths: tuple[int, int, int]
 
-    def structure_spans(self) -> list[tuple[int, int]]:
+    @functools.cached_property
+    def structure_spans(self) -> tuple[tuple[int, int], ...]:
         """Byte ranges [start, stop) that do not hold the stamp or float64 data."""
         data = [(4, 12)] + [
             (off, off + 8 * width)
@@ -124,7 +125,7 @@ class _Layout:
             start = end
         if start < len(self.template):
             spans.append((start, len(self.template)))
-        return spans
+        return tuple(spans)
 
 
 def _check_text(value: object, what: str) -> bytes:
@@ -844,7 +845,7 @@ def _structure_matches(block: UInt8Array, layout: _Layout) -> BoolArray | None:
     when all do (the common case, checked on whole columns first)."""
     template = np.frombuffer(layout.template, dtype=np.uint8)
     matches: BoolArray | None = None
-    for start, stop in layout.structure_spans():
+    for start, stop in layout.structure_spans:
         equal = block[:, start:stop] == template[start:stop]
         if not equal.all():
             rows = equal.all(axis=1)
@@ -873,7 +874,7 @@ class JointStateDecoder:
             template = known.layout.template
             if all(
                 buffer[start + a : start + b] == template[a:b]
-                for a, b in known.layout.structure_spans()
+                for a, b in known.layout.structure_spans
             ):
                 return known
         self._first = _parse_one(buffer[start:end], 0)

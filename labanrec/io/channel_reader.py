@@ -58,6 +58,7 @@ _OP_MESSAGE_INDEX = 0x07
 _OP_MESSAGE = 0x05
 _MESSAGE_HEADER = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
 _CHUNK_HEAD = 8 + 8 + 8 + 4 + 4  # start, end, uncompressed size and CRC, compression length
+_INT64_MAX = np.iinfo(np.int64).max
 MAX_CHUNK_BYTES = 1 << 31
 """Largest chunk accepted (a record claiming more is corrupt)."""
 FALLBACK_BATCH = 4096
@@ -298,7 +299,7 @@ def _slice_messages(
         raise RecordingFormatError(
             f"{where}: a message index disagrees with the message's log time", path=path
         )
-    if (log_times > np.iinfo(np.int64).max).any():
+    if (log_times > _INT64_MAX).any():
         raise RecordingFormatError(f"{where}: a log time exceeds 2**63 ns", path=path)
     return MessageBatch(log_times.astype(np.int64), chunk, off + 9 + _MESSAGE_HEADER, ends)
 
