@@ -193,3 +193,21 @@ def test_trajectory_is_mcap_and_mcap_ros2_bit_for_bit(mixed: Path, read: Any) ->
     times = stamps if np.all(np.diff(stamps) > 0) else log_ns  # as the module docstring says
     np.testing.assert_array_equal(trajectory.time_s, (times - times[0]) / 1e9)
     assert trajectory.t0_ns == int(expected["log_ns"][0])
+
+
+@pytest.mark.parametrize("spacing", ["back to back", "even gaps", "uneven", "one row"])
+def test_gathered_rows_are_the_byte_runs(spacing: str) -> None:
+    """cdr.gather_rows gives buffer[start : start + length] per row, view or copy."""
+    rng = np.random.default_rng(SEED)
+    buffer = rng.integers(0, 256, size=20_000, dtype=np.uint8).tobytes()
+    length = 37
+    starts = {
+        "back to back": 11 + length * np.arange(300),
+        "even gaps": 5 + (length + 13) * np.arange(300),
+        "uneven": np.sort(rng.choice(len(buffer) - length, size=300, replace=False)),
+        "one row": np.array([len(buffer) - length]),
+    }[spacing].astype(np.int64)
+    rows = cdr.gather_rows(buffer, starts, length)
+    assert rows.shape == (len(starts), length)
+    assert spacing == "uneven" or not rows.flags.writeable  # a view of the buffer: read-only
+    assert [row.tobytes() for row in rows] == [buffer[a : a + length] for a in starts.tolist()]

@@ -788,7 +788,8 @@ def byte_rows(buffer: Payload, starts: Int64Array, length: int) -> UInt8Array | 
 
 def gather_rows(buffer: Payload, starts: Int64Array, length: int) -> UInt8Array:
     """The byte runs ``buffer[start : start + length]`` as an (N, length) array: a view
-    where they are evenly spaced (:func:`byte_rows`), else a copy gathered by numpy.
+    where they are evenly spaced (:func:`byte_rows`), else a copy of the N rows taken from
+    the view of every ``length``-byte window of ``buffer`` (no (N, length) index array).
 
     The caller guarantees that every run lies inside ``buffer``.
     """
@@ -796,7 +797,12 @@ def gather_rows(buffer: Payload, starts: Int64Array, length: int) -> UInt8Array:
     if rows is not None:
         return rows
     data = np.frombuffer(buffer, dtype=np.uint8)
-    return data[starts[:, None] + np.arange(length, dtype=np.int64)[None, :]]
+    if len(starts) == 0 or data.size < length:
+        return np.zeros((0, length), dtype=np.uint8)
+    windows: UInt8Array = np.ndarray(
+        (data.size - length + 1, length), dtype=np.uint8, buffer=data, strides=(1, 1)
+    )
+    return windows[starts]
 
 
 def decode_joint_states(payloads: Sequence[Payload]) -> JointStateBatch:
@@ -917,7 +923,7 @@ class JointStateDecoder:
         same_length = (ends - starts) == length
         every = bool(same_length.all())
         rows = np.arange(n_messages) if every else np.flatnonzero(same_length)
-        block = gather_rows(buffer, starts[rows], length)
+        block = gather_rows(buffer, starts if every else starts[rows], length)
         matches = _structure_matches(block, layout)
         fast = block if matches is None else block[matches]
         fast_rows: slice | Int64Array = rows if matches is None else rows[matches]
