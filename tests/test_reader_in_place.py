@@ -4,6 +4,7 @@ every entry point returns bit for bit what mcap's own reader and mcap_ros2's dec
 
 from __future__ import annotations
 
+import functools
 import io
 import itertools
 from pathlib import Path
@@ -35,6 +36,12 @@ N_MESSAGES = 1500
 SEED = 20261215
 
 
+@functools.cache
+def _serializer() -> Any:
+    """mcap_ros2's JointState serializer (little-endian CDR)."""
+    return serialize_dynamic(TYPE, message_definition(TYPE))[TYPE]
+
+
 def _big_endian(message: dict[str, Any]) -> bytes:
     """A JointState in big-endian CDR (encapsulation 00 00), by mcap_ros2's CDR writer."""
     out = io.BytesIO()
@@ -52,7 +59,7 @@ def _big_endian(message: dict[str, Any]) -> bytes:
 
 def _payload(message: dict[str, Any], variant: int) -> bytes:
     """The message encoded one of five ways, all of one layout's names, frame and widths."""
-    canonical = serialize_dynamic(TYPE, message_definition(TYPE))[TYPE](message)
+    canonical = _serializer()(message)
     if variant == 1:  # non-zero padding after the frame id ("base\0" ends at byte 21)
         assert canonical[21:24] == b"\0\0\0"
         return canonical[:21] + b"\x5a\xa5\x01" + canonical[24:]
