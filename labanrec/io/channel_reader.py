@@ -7,9 +7,12 @@ and :func:`labanrec.io.recording.read_recording`) goes through :func:`iter_chann
 - **Indexed path.** mcap's Python reader parses every record of every chunk in Python
   (about 14 us a message). A 1 kHz JointState channel needs better: this reader uses the
   summary's chunk indexes and each chunk's message index for the wanted channel,
-  decompresses only the chunks that hold it (zstd or lz4 in C), and slices the message
-  payloads out of the decompressed chunk with numpy. Chunks are read one at a time, so
-  memory holds one chunk and the payloads of the batch being decoded.
+  decompresses only the chunks that hold it (zstd or lz4 in C), and finds where the
+  message payloads lie in the decompressed chunk with numpy: a batch
+  (:class:`MessageBatch`) is the chunk and those positions, and the JointState decoder
+  reads the payloads from it in place (:func:`labanrec.io.cdr.decode_joint_states_at`),
+  without a ``bytes`` object per message. Chunks are read one at a time, so memory holds
+  one chunk and the batch being decoded.
 - **Checks.** Every chunk read has its decompressed size and, when the writer stored one
   (non-zero), its CRC-32 (``zlib.crc32`` of the decompressed records against
   ``Chunk.uncompressed_crc``) checked. Every message index must be the record of its
@@ -30,7 +33,8 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -39,6 +43,7 @@ import numpy.typing as npt
 import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+from mcap.summary import Summary
 
 from labanrec.errors import RecordingFormatError
 from labanrec.io import cdr
@@ -46,8 +51,6 @@ from labanrec.io.cdr import JointStateBatch
 
 Int64Array = npt.NDArray[np.int64]
 UInt64Array = npt.NDArray[np.uint64]
-Batch = tuple[Int64Array, list[bytes]]
-"""Log times (N,) int64 ns and the N payloads, in file order."""
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_CHUNK = 0x06
@@ -55,6 +58,7 @@ _OP_MESSAGE_INDEX = 0x07
 _OP_MESSAGE = 0x05
 _MESSAGE_HEADER = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
 _CHUNK_HEAD = 8 + 8 + 8 + 4 + 4  # start, end, uncompressed size and CRC, compression length
+_INT64_MAX = np.iinfo(np.int64).max
 MAX_CHUNK_BYTES = 1 << 31
 """Largest chunk accepted (a record claiming more is corrupt)."""
 FALLBACK_BATCH = 4096
@@ -84,6 +88,46 @@ def read_failure(path: Path, exc: BaseException) -> RecordingFormatError:
     lines = str(exc).strip().splitlines()
     detail = f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
     return RecordingFormatError(f"corrupt or truncated MCAP file ({detail})", path=path)
+
+
+@dataclass(frozen=True, eq=False)
+class MessageBatch:
+    """Messages of one channel, in file order: their log times and where each payload lies
+    in ``buffer`` (a decompressed chunk on the indexed path, the payloads joined on the
+    fallback path).
+
+    Attributes:
+        log_times_ns: Log times (N,), int64 ns.
+        buffer: The bytes holding the payloads.
+        starts: Where each payload starts in ``buffer`` (N,), int64.
+        ends: Where each ends (N,), int64 (checked to lie inside ``buffer``).
+    """
+
+    log_times_ns: Int64Array
+    buffer: bytes
+    starts: Int64Array
+    ends: Int64Array
+
+    @classmethod
+    def of_payloads(cls, log_times_ns: Int64Array, payloads: Sequence[bytes]) -> MessageBatch:
+        """The batch of these payloads (joined into one buffer)."""
+        lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+        ends = np.cumsum(lengths)
+        return cls(log_times_ns, b"".join(payloads), ends - lengths, ends)
+
+    def __len__(self) -> int:
+        """Number of messages."""
+        return int(self.log_times_ns.shape[0])
+
+    def payloads(self) -> list[bytes]:
+        """The payloads as ``bytes`` objects (for small channels and per-message parsing)."""
+        buffer = self.buffer
+        return [buffer[a:b] for a, b in zip(self.starts.tolist(), self.ends.tolist(), strict=True)]
+
+
+def _empty_batch() -> MessageBatch:
+    none = np.zeros(0, dtype=np.int64)
+    return MessageBatch(none, b"", none, none)
 
 
 # --------------------------------------------------------------------- indexed path
@@ -219,60 +263,56 @@ def _slice_messages(
     entries: tuple[UInt64Array, UInt64Array, npt.NDArray[np.uint16]],
     path: Path,
     where: str,
-) -> Batch:
-    """Log times and payloads of the indexed message records of a chunk, in file order.
+) -> MessageBatch:
+    """The indexed message records of a chunk, in file order.
 
     ``entries`` are the message indexes' log times, chunk offsets and channel ids.
     """
     index_times, offsets, index_channels = entries
     if len(offsets) == 0:
-        return np.zeros(0, dtype=np.int64), []
+        return _empty_batch()
     size = len(chunk)
     if int(offsets.max()) + 9 + _MESSAGE_HEADER > size:
         raise RecordingFormatError(f"{where}: a message index points outside it", path=path)
     order = np.argsort(offsets, kind="stable")
     off = offsets[order].astype(np.int64)
-    if np.any(np.diff(off) == 0):
+    if (off[1:] == off[:-1]).any():
         raise RecordingFormatError(f"{where}: two index entries at one message", path=path)
-    buf = np.frombuffer(chunk, dtype=np.uint8)
-    heads = buf[off[:, None] + np.arange(9 + _MESSAGE_HEADER)[None, :]]
-    if np.any(heads[:, 0] != _OP_MESSAGE):
+    heads = cdr.gather_rows(chunk, off, 9 + _MESSAGE_HEADER)
+    if (heads[:, 0] != _OP_MESSAGE).any():
         raise RecordingFormatError(
             f"{where}: a message index points at a record that is not a message", path=path
         )
     lengths = heads[:, 1:9].copy().view("<u8").reshape(-1)
     channels = heads[:, 9:11].copy().view("<u2").reshape(-1)
     log_times = heads[:, 15:23].copy().view("<u8").reshape(-1)
-    if np.any(lengths < _MESSAGE_HEADER) or np.any(lengths > size):
+    if (lengths < _MESSAGE_HEADER).any() or (lengths > size).any():
         raise RecordingFormatError(f"{where}: a message record overruns it", path=path)
     ends = off + 9 + lengths.astype(np.int64)
-    if np.any(ends > size) or np.any(ends[:-1] > off[1:]):
+    if (ends > size).any() or (ends[:-1] > off[1:]).any():
         raise RecordingFormatError(f"{where}: a message record overruns it", path=path)
-    if np.any(channels != index_channels[order]):
+    if (channels != index_channels[order]).any():
         raise RecordingFormatError(
             f"{where}: a message index points at another channel's message", path=path
         )
-    if np.any(log_times != index_times[order]):
+    if (log_times != index_times[order]).any():
         raise RecordingFormatError(
             f"{where}: a message index disagrees with the message's log time", path=path
         )
-    if np.any(log_times > np.iinfo(np.int64).max):
+    if (log_times > _INT64_MAX).any():
         raise RecordingFormatError(f"{where}: a log time exceeds 2**63 ns", path=path)
-    starts = off + 9 + _MESSAGE_HEADER
-    return log_times.astype(np.int64), [
-        chunk[a:b] for a, b in zip(starts.tolist(), ends.tolist(), strict=True)
-    ]
+    return MessageBatch(log_times.astype(np.int64), chunk, off + 9 + _MESSAGE_HEADER, ends)
 
 
 def _indexed_batches(
-    path: Path, stream: IO[bytes], summary: Any, channel_ids: set[int]
-) -> Iterator[Batch] | None:
+    path: Path, stream: IO[bytes], summary: Summary, channel_ids: set[int]
+) -> Iterator[MessageBatch] | None:
     """Per-chunk batches of the channels, from the indexes; None without indexes."""
     indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     if not indexes or any(not c.message_index_offsets for c in indexes):
         return None
 
-    def generate() -> Iterator[Batch]:
+    def generate() -> Iterator[MessageBatch]:
         for index in indexes:
             wanted = sorted(c for c in channel_ids if c in index.message_index_offsets)
             if not wanted:
@@ -295,7 +335,7 @@ def _indexed_batches(
 # -------------------------------------------------------------------- fallback path
 
 
-def _linear_batches(path: Path, stream: IO[bytes], topic: str) -> Iterator[Batch]:
+def _linear_batches(path: Path, stream: IO[bytes], topic: str) -> Iterator[MessageBatch]:
     """Batches of ``topic`` from mcap's linear reader, CRCs checked, in file order."""
     stream.seek(0)
     reader = NonSeekingReader(stream, validate_crcs=True)
@@ -317,10 +357,10 @@ def _linear_batches(path: Path, stream: IO[bytes], topic: str) -> Iterator[Batch
         times.append(message.log_time)
         payloads.append(bytes(message.data))
         if len(payloads) >= FALLBACK_BATCH:
-            yield np.array(times, dtype=np.int64), payloads
+            yield MessageBatch.of_payloads(np.array(times, dtype=np.int64), payloads)
             times, payloads = [], []
     if payloads:
-        yield np.array(times, dtype=np.int64), payloads
+        yield MessageBatch.of_payloads(np.array(times, dtype=np.int64), payloads)
 
 
 # ------------------------------------------------------------------------- reading
@@ -330,7 +370,7 @@ def _type_matches(schema: Any, type_name: str) -> bool:
     return schema is not None and schema.name in (type_name, type_name.replace("/msg/", "/"))
 
 
-def _channels_of(path: Path, summary: Any, topic: str, type_name: str) -> list[Any]:
+def _channels_of(path: Path, summary: Summary, topic: str, type_name: str) -> list[Any]:
     """The channels of ``topic``, checked to be CDR channels of ``type_name``."""
     channels = [c for c in summary.channels.values() if c.topic == topic]
     if not channels:
@@ -360,15 +400,17 @@ def _channels_of(path: Path, summary: Any, topic: str, type_name: str) -> list[A
     return channels
 
 
-def _expected_count(summary: Any, channel_ids: set[int]) -> int | None:
+def _expected_count(summary: Summary, channel_ids: set[int]) -> int | None:
     counts = summary.statistics.channel_message_counts if summary.statistics else {}
     if not counts or any(c not in counts for c in channel_ids):
         return None
     return sum(int(counts[c]) for c in channel_ids)
 
 
-def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[Batch]:
-    """The messages of one channel as batches of (log times, payloads), in file order.
+def iter_channel(
+    path: Path, topic: str, type_name: str, *, summary: Summary | None = None
+) -> Iterator[MessageBatch]:
+    """The messages of one channel as batches (a chunk's at a time), in file order.
 
     Checked as the module docstring says; put them in log-time order with
     :func:`log_time_order`.
@@ -377,6 +419,8 @@ def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[Batch]:
         path: An MCAP file with a summary section.
         topic: The channel's topic (several channels may share it).
         type_name: The ROS 2 type its schema must name (``pkg/msg/Type`` or ``pkg/Type``).
+        summary: The file's summary section when the caller has read it already (one read
+            of a file reads it once); None reads it here.
 
     Raises:
         RecordingFormatError: unreadable, damaged or unfinished file, no such channel,
@@ -386,8 +430,9 @@ def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[Batch]:
         with open(path, "rb") as stream:
             if stream.read(len(MAGIC)) != MAGIC:
                 raise RecordingFormatError("not an MCAP file (wrong magic bytes)", path=path)
-            stream.seek(0)
-            summary = make_reader(stream).get_summary()
+            if summary is None:
+                stream.seek(0)
+                summary = make_reader(stream).get_summary()
             if summary is None:
                 raise RecordingFormatError(
                     "has no summary section (unfinished recording: try labanrec recover)",
@@ -397,7 +442,7 @@ def iter_channel(path: Path, topic: str, type_name: str) -> Iterator[Batch]:
             batches = _indexed_batches(path, stream, summary, channel_ids)
             count = 0
             for batch in batches if batches is not None else _linear_batches(path, stream, topic):
-                count += len(batch[1])
+                count += len(batch)
                 yield batch
             expected = _expected_count(summary, channel_ids)
             if expected is not None and count != expected:
@@ -418,19 +463,27 @@ def log_time_order(log_times_ns: Int64Array) -> Int64Array | None:
     return np.argsort(log_times_ns, kind="stable")
 
 
-def read_channel(path: Path, topic: str, type_name: str) -> Batch:
-    """All messages of one channel in log-time order (for small channels)."""
-    parts = list(iter_channel(path, topic, type_name))
-    times = np.concatenate([t for t, _ in parts]) if parts else np.zeros(0, dtype=np.int64)
-    payloads = [p for _, batch in parts for p in batch]
+def read_channel(
+    path: Path, topic: str, type_name: str, *, summary: Summary | None = None
+) -> tuple[Int64Array, list[bytes]]:
+    """All messages of one channel in log-time order (for small channels): their log times
+    (N,) int64 ns and payloads (``summary``: as :func:`iter_channel`)."""
+    parts = list(iter_channel(path, topic, type_name, summary=summary))
+    times = (
+        np.concatenate([b.log_times_ns for b in parts]) if parts else np.zeros(0, dtype=np.int64)
+    )
+    payloads = [p for batch in parts for p in batch.payloads()]
     order = log_time_order(times)
     if order is None:
         return times, payloads
     return times[order], [payloads[i] for i in order.tolist()]
 
 
-def iter_joint_states(path: Path, topic: str) -> Iterator[tuple[Int64Array, JointStateBatch]]:
-    """Decoded JointState batches of ``topic``: (log times, messages), in file order.
+def iter_joint_states(
+    path: Path, topic: str, *, summary: Summary | None = None
+) -> Iterator[tuple[Int64Array, JointStateBatch]]:
+    """Decoded JointState batches of ``topic``: (log times, messages), in file order
+    (``summary``: as :func:`iter_channel`).
 
     Every batch has the same joint names, frame id and field widths.
 
@@ -438,11 +491,12 @@ def iter_joint_states(path: Path, topic: str) -> Iterator[tuple[Int64Array, Join
         RecordingFormatError: as :func:`iter_channel`, or a malformed message.
     """
     first: JointStateBatch | None = None
-    for log_times, payloads in iter_channel(path, topic, JOINT_STATE_TYPE):
-        if not payloads:
+    decoder = cdr.JointStateDecoder()
+    for messages in iter_channel(path, topic, JOINT_STATE_TYPE, summary=summary):
+        if not len(messages):
             continue
         try:
-            batch = cdr.decode_joint_states(payloads)
+            batch = decoder.decode_at(messages.buffer, messages.starts, messages.ends)
         except RecordingFormatError as exc:
             raise RecordingFormatError(f"{topic}: {exc.message}", path=path) from None
         if first is None:
@@ -453,4 +507,4 @@ def iter_joint_states(path: Path, topic: str) -> Iterator[tuple[Int64Array, Join
             raise RecordingFormatError(
                 f"{topic}: joint names, frame id or widths change between messages", path=path
             )
-        yield log_times, batch
+        yield messages.log_times_ns, batch

@@ -4,7 +4,8 @@
 (labanrec's own, or a real robot's ``ros2 bag record``) through the one channel reader
 (:func:`labanrec.io.channel_reader.iter_joint_states`: chunk CRCs and message indexes
 checked, a damaged file is an error, never wrong data), a chunk at a time, decoding
-fixed-layout batches at once (:func:`labanrec.io.cdr.decode_joint_states`) and keeping
+fixed-layout batches at once in the decompressed chunk
+(:class:`labanrec.io.cdr.JointStateDecoder`) and keeping
 only the arm's joints (and its held joints, the Panda's fingers, when present): memory
 grows with the samples kept, not with the payloads. The samples are put in log-time order
 (a stable sort, as :func:`labanrec.io.mcapfile.read_joint_states` does). Joints are
@@ -29,6 +30,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from mcap.summary import Summary
 
 from labanrec.errors import InputError, RecordingFormatError
 from labanrec.io.channel_reader import iter_joint_states, log_time_order
@@ -257,11 +259,14 @@ def load_trajectory(
     topic: str = "/joint_states",
     joints: Sequence[str] | None = None,
     arm: Arm | None = None,
+    summary: Summary | None = None,
 ) -> JointTrajectory:
     """Stream the joints of ``arm`` (None: the built-in arm the names match, else the
     default) from a JointState channel, in log-time order.
 
     Messages out of log-time order are sorted (stably); see the module docstring.
+    ``summary``: the file's summary section when the caller has read it already (as
+    :func:`labanrec.io.recording.read_recording` has), else None.
 
     Raises:
         RecordingFormatError: not a readable MCAP, damaged (a chunk CRC or a message index
@@ -276,7 +281,7 @@ def load_trajectory(
     arms: list[FloatArray] = []
     fingers: list[FloatArray] = []
     layout: dict[str, Any] = {}
-    for log_times_ns, batch in iter_joint_states(path, topic):
+    for log_times_ns, batch in iter_joint_states(path, topic, summary=summary):
         if not layout:
             if arm is None:
                 arm = infer_arm(batch.names) or default_arm()
