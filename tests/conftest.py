@@ -41,7 +41,7 @@ def shipped_recording(request: pytest.FixtureRequest) -> Path:
 # --- spreading the tests over the cores (pytest-xdist, ``--dist loadgroup``) -------------
 
 LONGEST_FIRST = (
-    "demo",
+    "test_demo",
     "test_retime",
     "test_replay",
     "test_fuzz",

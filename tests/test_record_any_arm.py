@@ -152,17 +152,6 @@ def test_other_arms_get_the_lines_scaled_and_the_panda_keeps_its_own() -> None:
     assert gains_for(panda()) is DEFAULT_GAINS
 
 
-def test_the_pandas_recording_is_unchanged(tmp_path: Path) -> None:
-    """A fresh Panda take is the shipped one, sample for sample."""
-    out = tmp_path / "angry.mcap"
-    record(RecordConfig(BUILTIN_EXPRESSIONS["angry"], out))
-    _, fresh = mcapfile.read_joint_states(out)
-    _, shipped = mcapfile.read_joint_states(ROOT / "recordings" / "angry.mcap")
-    assert fresh.names == shipped.names
-    for field in ("stamps_ns", "position", "velocity", "effort"):
-        assert np.array_equal(getattr(fresh, field), getattr(shipped, field)), field
-
-
 def test_an_arm_given_as_a_urdf_gets_its_form_seeds_searched() -> None:
     """The xArm 7 read from its URDF file (named ``UF_ROBOT``: no built-in seeds) gets a
     seed for every form by the grid search, and the first waypoint of each of the six

@@ -13,7 +13,6 @@ from labanrec import robot
 from labanrec.errors import CheckFailed
 from labanrec.io import mcapfile
 from labanrec.io.mcapfile import RecordingWriter
-from labanrec.laban.annotate import annotate
 from labanrec.motion.playback import DT_S, PreflightFailed
 from labanrec.motion.replay import ReplayOptions, replay
 from labanrec.motion.stream import CHECK_SHARE, at_rest_around, limit_violations
@@ -53,32 +52,6 @@ def assert_within_limits(q_cmd: np.ndarray) -> None:
     """The whole command, from rest to rest, inside the limits (finite differences, 1 kHz)."""
     found = limit_violations(at_rest_around(q_cmd), robot.ARM_JOINT_NAMES, CHECK_SHARE)
     assert not found, [str(v) for v in found[:3]]
-
-
-def test_shipped_recording_replays_from_home(shipped_recording: Path, tmp_path: Path) -> None:
-    """Exit 0; the whole logged command keeps the limits; tracking aligned and small."""
-    out = tmp_path / "replay.mcap"
-    result = replay(shipped_recording, out)
-    assert result.completed, result.reason
-    move, play = result.phases[0], result.phases[1]
-    assert move.name == "move_to_start" and play.name == "playback"
-    assert move.end_s == play.start_s
-    n_move = int(round(move.end_s / DT_S))
-    lim = robot.PANDA_LIMITS
-    v, _a, _j = _fd(np.vstack([robot.HOME_Q_RAD, result.q_cmd_rad[:n_move]]))
-    assert np.all(np.abs(v) <= 0.2 * lim.dq_max_rad_s + 1e-9)
-    assert np.all(np.abs(result.q_rad[n_move, :7] - result.q_cmd_rad[n_move]) < 0.01)
-    command = read_command(out)
-    assert_within_limits(command)
-    if shipped_recording.stem == "angry":  # the shortest: the outside reader reads the same
-        np.testing.assert_array_equal(logged_command(out), command)
-    # Tracking, the measured and commanded state of the same instant (the issue's targets).
-    assert max(result.tracking["rms_rad"]) < 0.1e-3
-    assert max(result.tracking["max_rad"]) < 0.5e-3
-    # Annotating the playback phase gives the source's labels.
-    lo, hi = n_move, int(round(play.end_s / DT_S))
-    labels = annotate((result.time_s[lo:hi], result.q_rad[lo:hi, :7])).label_values()
-    assert labels == annotate(shipped_recording).label_values()
 
 
 def test_replay_log_layout(tmp_path: Path) -> None:

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import pytest
 import rerun.chunk as rrc
-import yaml
 
 from labanrec.cli import main
 from labanrec.io import mcapfile
@@ -174,26 +173,6 @@ def test_cli_refuses_bad_input_and_overwrite(
     assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(out)]) == 0
     assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(out)]) == 2
     assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(tmp_path / "v.mcap")]) == 2
-
-
-@pytest.mark.xdist_group("demo")  # the longest test: a worker of its own while it runs
-def test_demo_writes_one_rrd_and_one_png(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    assert main(["demo", "-o", str(tmp_path), "--quiet", "--no-video"]) == 0  # video: test_render
-    out = capsys.readouterr().out
-    rrd, png = tmp_path / "labanrec-demo.rrd", tmp_path / "labanrec-demo.png"
-    assert f"rerun {rrd}" in out and str(png) in out
-    goal = tmp_path / "shy.ros2-trajectory.yaml"  # the export for ros2_control (issue 13)
-    assert f"ros2_control (a FollowJointTrajectory goal): {goal}" in out
-    assert yaml.safe_load(goal.read_text())["trajectory"]["points"]
-    _, entities = _rows(rrd)
-    assert {e.split("/")[1] for e in entities if e.count("/") >= 2} >= {
-        "happy", "sad", "angry", "shy", "spoke-like-hesitant", "arc-like-hesitant", "shy_sudden"
-    }  # fmt: skip
-    assert png.stat().st_size > 100_000
-    # A second run without --force refuses before any work, the figures included.
-    assert main(["demo", "-o", str(tmp_path), "--quiet"]) == 2
 
 
 def _rerun_cli() -> str:
