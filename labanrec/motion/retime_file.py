@@ -45,7 +45,7 @@ def _inverse_dynamics(arm: Arm, q: Any, dq: Any, dt_s: float) -> Any:
     model = kin.model
     ddq = np.gradient(dq, dt_s, axis=0)
     columns = [model.joints[model.getJointId(n)].idx_v for n in arm.message_joint_names]
-    tau, _ = kin.inverse_dynamics_nm(q, dq, ddq)
+    tau = kin.inverse_dynamics_nm(q, dq, ddq)
     return np.ascontiguousarray(tau[:, columns])
 
 

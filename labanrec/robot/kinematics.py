@@ -182,18 +182,11 @@ class ArmKinematics:
         q[self.arm_idx_q] = np.asarray(q_arm_rad, dtype=np.float64)[: self.dof]
         return q
 
-    def inverse_dynamics_nm(
-        self,
-        q_rad: FloatArray,
-        dq_rad_s: FloatArray,
-        ddq_rad_s2: FloatArray,
-        held_q: FloatArray | None = None,
+    def _states(
+        self, q_rad: FloatArray, held_q: FloatArray | None
     ) -> tuple[FloatArray, FloatArray]:
-        """Joint torques (N, nv) of the whole model for arm states (N, dof) each, the held
-        joints held still (at ``held_q``, else their held positions): the RNEA with
-        gravity, and the gravity alone. Pinocchio's batched RNEA (its C++ loop over the
-        samples, one thread)."""
-        pin = self._pin
+        """Pinocchio's configurations (nq, N) for arm states (N, dof), the held joints at
+        ``held_q`` (else their held positions), and zero velocities (nv, N)."""
         n = len(q_rad)
         template = self._q_template.copy()
         if held_q is not None:
@@ -202,15 +195,35 @@ class ArmKinematics:
             template[held] = held_q
         full_q = np.repeat(template[:, None], n, axis=1)  # samples as columns
         full_q[self.arm_idx_q] = np.asarray(q_rad).T
-        full_v, full_a = np.zeros((self.model.nv, n)), np.zeros((self.model.nv, n))
+        return full_q, np.zeros((self.model.nv, n))
+
+    def inverse_dynamics_nm(
+        self,
+        q_rad: FloatArray,
+        dq_rad_s: FloatArray,
+        ddq_rad_s2: FloatArray,
+        held_q: FloatArray | None = None,
+    ) -> FloatArray:
+        """Joint torques (N, nv) of the whole model for arm states (N, dof) each, the held
+        joints held still (at ``held_q``, else their held positions): the RNEA, gravity
+        included. Pinocchio's batched RNEA (its C++ loop over the samples, one thread)."""
+        pin = self._pin
+        full_q, full_v = self._states(q_rad, held_q)
+        full_a = np.zeros_like(full_v)
         full_v[self.arm_idx_v], full_a[self.arm_idx_v] = (
             np.asarray(dq_rad_s).T,
             np.asarray(ddq_rad_s2).T,
         )
-        pool = pin.ModelPool(self.model, 1)
-        tau = pin.rneaInParallel(1, pool, full_q, full_v, full_a)
-        gravity = pin.rneaInParallel(1, pool, full_q, np.zeros_like(full_v), np.zeros_like(full_a))
-        return np.ascontiguousarray(tau.T), np.ascontiguousarray(gravity.T)
+        tau = pin.rneaInParallel(1, pin.ModelPool(self.model, 1), full_q, full_v, full_a)
+        return np.ascontiguousarray(tau.T)
+
+    def gravity_nm(self, q_rad: FloatArray, held_q: FloatArray | None = None) -> FloatArray:
+        """The gravity torques (N, nv) alone at arm configurations (N, dof), as
+        :meth:`inverse_dynamics_nm` holds the held joints (the RNEA at rest)."""
+        pin = self._pin
+        full_q, zero = self._states(q_rad, held_q)
+        gravity = pin.rneaInParallel(1, pin.ModelPool(self.model, 1), full_q, zero, zero)
+        return np.ascontiguousarray(gravity.T)
 
     def T_ee_base(self, q_arm_rad: npt.ArrayLike) -> FloatArray:
         """Homogeneous transform (4, 4) of the end-effector frame in the base frame."""
