@@ -19,7 +19,7 @@ from mcap.writer import Writer
 
 from labanrec.io.doctor import doctor
 from labanrec.io.mcapfile import summary
-from labanrec.io.recover import ReadStopped, chunk_contents, salvage_records
+from labanrec.io.recover import ReadStopped, chunk_contents, salvage_records, stream_reader
 from tests.conftest import RECORDINGS
 
 
@@ -94,3 +94,10 @@ def test_a_message_index_that_does_not_fit_stops_the_reading(tmp_path: Path) -> 
     with open(damaged, "rb") as stream:
         stopped = [r for r in salvage_records(stream) if isinstance(r, ReadStopped)]
     assert len(stopped) == 1
+
+
+def test_the_installed_mcap_gets_the_index_skipping_reader() -> None:
+    """With this mcap, the reader is labanrec's (its fallback, mcap's own, would be slower,
+    not wrong)."""
+    reader = stream_reader(io.BytesIO(b""))
+    assert isinstance(reader, StreamReader) and type(reader) is not StreamReader

@@ -55,7 +55,9 @@ class _SalvageReader(StreamReader):
     Neither ``recover`` (which writes new indexes) nor ``doctor`` reads them, and mcap's
     reader parses their entries one by one in Python (a third of a doctor's time on the
     shipped recordings). A MessageIndex record whose entries do not fit it stops reading
-    there, as another unreadable record does.
+    there, as another unreadable record does. It overrides ``StreamReader._read_record``
+    and reads its ``_stream`` (mcap 1.x); :func:`stream_reader` falls back to mcap's own
+    reader where those are not there.
     """
 
     def _read_record(self, opcode: int, length: int) -> Any:
@@ -68,6 +70,17 @@ class _SalvageReader(StreamReader):
         return None
 
 
+def stream_reader(stream: BinaryIO) -> StreamReader:
+    """The reader :func:`salvage_records` reads with: :class:`_SalvageReader`, or mcap's
+    own ``StreamReader`` where the internals it relies on are not there."""
+    options: dict[str, Any] = {"emit_chunks": True, "validate_crcs": True,
+                               "record_size_limit": MAX_RECORD_BYTES}  # fmt: skip
+    reader = _SalvageReader(stream, **options)
+    if callable(getattr(StreamReader, "_read_record", None)) and hasattr(reader, "_stream"):
+        return reader
+    return StreamReader(stream, **options)
+
+
 def salvage_records(stream: BinaryIO) -> Iterator[Any]:
     """Every record of an MCAP stream that can be read, in file order, never raising.
 
@@ -77,9 +90,7 @@ def salvage_records(stream: BinaryIO) -> Iterator[Any]:
     Shared by :func:`recover` and ``labanrec doctor``.
     """
 
-    reader = _SalvageReader(stream, emit_chunks=True, validate_crcs=True,
-                            record_size_limit=MAX_RECORD_BYTES)  # fmt: skip
-    records = reader.records
+    records = stream_reader(stream).records
     while True:
         try:
             record = next(records)
@@ -105,7 +116,8 @@ def chunk_contents(chunk: Chunk) -> list[Any]:
     """The records of a chunk, as mcap's ``breakup_chunk(chunk, validate_crc=True)`` gives
     them (it raises on a damaged chunk). A chunk of message records only, the way labanrec
     and most writers chunk, is split by :func:`~labanrec.io.channel_reader.chunk_messages`
-    (numpy over the record headers, about 30x faster than reading record by record); any
+    (numpy over the record headers: with the decompression, 1.7x faster than
+    ``breakup_chunk`` on the shipped recordings); any
     other chunk (channels or schemas inside, unknown records, a malformed record) goes
     through ``breakup_chunk``, which reads it or raises."""
     stream, size = get_chunk_data_stream(chunk, validate_crc=True)
