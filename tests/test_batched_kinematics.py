@@ -1,7 +1,8 @@
 """ArmKinematics.chain_poses (forward kinematics of many samples in numpy) against
 Pinocchio's own forward kinematics, one configuration per call, on every built-in arm,
 the toy URDF arm and a Panda URDF edited to carry every joint type the batch handles
-(revolute and prismatic about x, y, z and unaligned axes)."""
+(revolute and prismatic about x, y, z and unaligned axes), and one with a planar joint on the
+chain (the per-sample fallback)."""
 
 from __future__ import annotations
 
@@ -39,7 +40,19 @@ def _edited_panda() -> Arm:
     return arm_from_urdf_text(text, source="edited panda", ee_frame="panda_hand_tcp")
 
 
+def _planar_panda() -> Arm:
+    """The Panda with a planar joint (not one of the arm's: held at its neutral value) on
+    the chain to the end effector, a joint type the batch does not compose: the
+    per-sample Pinocchio loop computes the poses instead."""
+    text, count = re.subn(r'(<joint name="panda_joint8" type=")fixed(">)', r"\g<1>planar\g<2>",
+                          builtin_arm("panda").urdf_text)  # fmt: skip
+    assert count == 1
+    return arm_from_urdf_text(text, source="planar panda", ee_frame="panda_hand_tcp")
+
+
 def _arm(name: str) -> Arm:
+    if name == "planar-panda":
+        return _planar_panda()
     if name == "toy6":
         return load_arm(DATA / "toy6.urdf", limits_file=DATA / "toy6.yaml")
     if name == "edited-panda":
@@ -47,7 +60,7 @@ def _arm(name: str) -> Arm:
     return builtin_arm(name)
 
 
-ARMS = (*BUILTIN_ARMS, "toy6", "edited-panda")
+ARMS = (*BUILTIN_ARMS, "toy6", "edited-panda", "planar-panda")
 
 
 def _samples(arm: Arm, seed: int) -> np.ndarray:
@@ -104,6 +117,16 @@ def test_edited_panda_has_every_joint_type() -> None:
         "JointModelPrismaticUnaligned",
         "JointModelPY",
     }
+
+
+def test_planar_panda_has_a_planar_joint_on_the_chain() -> None:
+    kin = ArmKinematics(_planar_panda())
+    frame = kin.model.frames[kin.ee_frame_id]
+    chain, joint = [], int(frame.parentJoint)
+    while joint:
+        chain.append(kin.model.joints[joint].shortname())
+        joint = int(kin.model.parents[joint])
+    assert "JointModelPlanar" in chain and kin.dof == 7
 
 
 def test_wider_samples_and_one_sample() -> None:
