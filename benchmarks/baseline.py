@@ -1,11 +1,14 @@
-"""A module of labanrec as it was at an earlier commit, importable beside today's (the
-benchmarks' side-by-side comparisons: ``git show COMMIT:PATH``, loaded under a new name)."""
+"""labanrec as it was at an earlier commit, beside today's, for the benchmarks' side-by-side
+comparisons: one module (``git show COMMIT:PATH``, loaded under a new name), or the whole
+package written to a folder (``git archive``) for a process of its own."""
 
 from __future__ import annotations
 
 import importlib.util
+import io
 import subprocess
 import sys
+import tarfile
 import tempfile
 from pathlib import Path
 from types import ModuleType
@@ -27,3 +30,13 @@ def module_at(commit: str, relative_path: str, name: str) -> ModuleType:
         sys.modules[name] = module
         spec.loader.exec_module(module)
     return module
+
+
+def package_at(commit: str, folder: Path) -> Path:
+    """``labanrec/`` as it was at ``commit``, written under ``folder`` (run a process with
+    ``PYTHONPATH=folder`` to import it); returns ``folder``."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "labanrec"],
+                             capture_output=True, check=True).stdout  # fmt: skip
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(folder, filter="data")
+    return folder

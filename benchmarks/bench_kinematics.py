@@ -23,6 +23,10 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.baseline import package_at  # noqa: E402
+
 BASE = "30fbacb"
 ROUNDS = 3
 
@@ -75,9 +79,7 @@ def measure(tree: Path) -> dict[str, float]:
 def main() -> None:
     base = sys.argv[1] if len(sys.argv) > 1 else BASE
     with tempfile.TemporaryDirectory() as folder:
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", base],
-                                 capture_output=True, check=True).stdout  # fmt: skip
-        subprocess.run(["tar", "-x", "-C", folder], input=archive, check=True)
+        package_at(base, Path(folder))
         runs = [(measure(Path(folder)), measure(ROOT)) for _ in range(ROUNDS)]
     keys = ("ee_positions", "kinematics", "annotate", "files")
     before = {key: min(run[0][key] for run in runs) for key in keys}

@@ -21,11 +21,9 @@ call at a time alternating between them; prints the best CPU time of R of each.
 from __future__ import annotations
 
 import argparse
-import io
 import os
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 import zlib
@@ -41,6 +39,9 @@ from labanrec.io import cdr, mcapfile
 from labanrec.io.trajectory import load_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.baseline import package_at  # noqa: E402
 
 
 def _best_cpu_s(run: Callable[[], object], repeats: int) -> float:
@@ -109,19 +110,11 @@ class _Worker:
         self.process.wait()
 
 
-def _export(commit: str, folder: Path) -> None:
-    """``labanrec/`` as it was at ``commit``, written under ``folder``."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "labanrec"],
-                             capture_output=True, check=True).stdout  # fmt: skip
-    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
-        tar.extractall(folder, filter="data")
-
-
 def against(commit: str, names: list[str], repeats: int) -> None:
     """The before/after table of ``load_trajectory`` and ``read_recording``."""
     calls = ("load_trajectory", "read_recording")
     with tempfile.TemporaryDirectory() as folder:
-        _export(commit, Path(folder))
+        package_at(commit, Path(folder))
         workers = {"before": _Worker(Path(folder)), "after": _Worker(ROOT)}
         cases = [(call, ROOT / "recordings" / f"{name}.mcap") for name in names for call in calls]
         best = {(w, c): float("inf") for w in workers for c in cases}
