@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from labanrec.io import mcapfile
+from labanrec.io.recording import read_recording
 from labanrec.laban.annotate import FEATURES, annotate, expected_labels
+from labanrec.laban.annotation_file import annotation_messages
 from labanrec.laban.expressions import BUILTIN_EXPRESSIONS
 from labanrec.laban.shape_forms import FORM_POSTURES, solve_form_ik
 from labanrec.laban.vocabulary import ShapeForm
+from labanrec.motion.replay import ReplayOptions, replay
 from labanrec.robot import kinematics
 
 from . import shipped
@@ -153,3 +158,73 @@ def test_slow_jittery_recording_with_a_gap(name: str) -> None:
     annotation = annotate((t, q))
     assert annotation.label_values() == reference
     assert annotation.summary["gaps"] == 1.0
+
+
+def test_a_replay_log_is_measured_over_its_first_playback(tmp_path: Path) -> None:
+    """A looped replay with the return home: annotate measures the first playback (the
+    source's motion as replayed), not the moves labanrec adds, and finds the source's
+    labels and movements there; the annotated file's ranges fall inside that playback."""
+    source = shipped.recording("angry")
+    out = tmp_path / "angry.replay.mcap"
+    replay(source, out, ReplayOptions(loops=2, return_home=True))
+    log = read_recording(out)
+    phases = mcapfile.read_metadata(out)["labanrec.replay"]["phases"]
+    first = next(p for p in phases if p["name"].startswith("playback"))
+    assert phases[0]["name"] == "move_to_start" and first["start_s"] > 1.0
+    assert log.playback_window_s == (first["start_s"], first["end_s"])
+    annotation = annotate(log)
+    assert annotation.window_s == log.playback_window_s
+    assert annotation.segmented_by == "waypoints" and len(annotation.notes) == 1
+    assert annotation.label_values() == shipped.annotation("angry").label_values()
+    assert [m.label for m in annotation.movements] == ["A->B", "B->C", "C->A"]
+    assert annotation.duration_s == log.trajectory.duration_s  # the file's clock
+    for ours, theirs in zip(annotation.movements, shipped.annotation("angry").movements,
+                            strict=True):  # fmt: skip
+        assert first["start_s"] <= ours.start_s < ours.end_s <= first["end_s"]
+        assert abs(ours.duration_s - theirs.duration_s) < 0.02
+    ranges = [m for m in annotation_messages(annotation) if m["kind"] == "label"]
+    t0 = log.trajectory.t0_ns
+    assert {(m["start_ns"] - t0, m["end_ns"] - t0) for m in ranges} == {
+        (round(first["start_s"] * 1e9), round(first["end_s"] * 1e9))
+    }
+    whole = annotate((log.trajectory.time_s, log.trajectory.q_rad))
+    assert whole.window_s is None and len(whole.movements) > 3
+
+
+def test_a_take_cut_short_is_split_between_stops(tmp_path: Path) -> None:
+    """A take that stops after its second waypoint: its waypoints are not all visited, so
+    the movements are found between stops and named so, never a movement of no length
+    (matching every waypoint anyway made one of a single sample at the end)."""
+    take = shipped.recording("shy")
+    reference = shipped.annotation("shy").movements
+    cut_s = reference[1].end_s + 0.5  # arrived at C, rested, not yet left
+    part = dataclasses.replace(take, trajectory=take.trajectory.between(0.0, cut_s))
+    annotation = annotate(part)
+    assert annotation.segmented_by == "stops"
+    assert len(annotation.notes) == 1 and "waypoint 4 (A)" in annotation.notes[0]
+    assert len(annotation.movements) == 2
+    for ours, theirs in zip(annotation.movements, reference[:2], strict=True):
+        assert ours.duration_s > 1.0 and ours.path_length_m > 0.2
+        assert abs(ours.start_s - theirs.start_s) < 0.1
+    assert annotation.labels["time"].value == shipped.annotation("shy").labels["time"].value
+
+
+@pytest.mark.parametrize(
+    "phases",
+    [
+        None,
+        "playback",
+        [{"name": "playback", "start_s": float("nan"), "end_s": 2.0}],
+        [{"name": "playback", "start_s": 2.0, "end_s": 1.0}],
+        [{"name": "playback", "start_s": 0.0, "end_s": 1e6}],
+        [{"name": "playback", "start_s": "0", "end_s": 1.0}],
+        [{"name": "move_to_start", "start_s": 0.0, "end_s": 1.0}],
+    ],
+)
+def test_a_replay_record_without_a_usable_playback_gives_no_window(phases: object) -> None:
+    """Phases that are missing, malformed or outside the trajectory give no window (the
+    whole file is measured) rather than a wrong one."""
+    take = shipped.recording("shy")
+    meta = dict(take.metadata)
+    meta["labanrec.replay"] = {} if phases is None else {"phases": phases}
+    assert dataclasses.replace(take, metadata=meta).playback_window_s is None

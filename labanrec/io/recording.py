@@ -35,6 +35,8 @@ SESSION_METADATA = "labanrec.session"
 """The metadata record of a take: the expression, the waypoints, the robot, the settings."""
 RETIME_METADATA = "labanrec.retime"
 """The metadata record of a retimed file: the request and the expected Effort."""
+REPLAY_METADATA = "labanrec.replay"
+"""The metadata record of a replay log: the source, the options, the phases, the result."""
 ROBOT_DESCRIPTION_TOPIC = "/robot_description"
 STRING_TYPE = "std_msgs/msg/String"
 
@@ -110,6 +112,26 @@ class Recording:
         session = self.session
         expression = session.get("expression") if session else None
         return expression if isinstance(expression, dict) else None
+
+    @property
+    def playback_window_s(self) -> tuple[float, float] | None:
+        """A replay log's first playback phase (start, end), seconds on ``trajectory``'s
+        clock: the source's motion as replayed, without the moves labanrec adds (to the
+        start, between loops, home). None for any other file, or when the record's phases
+        do not give one inside the trajectory."""
+        replay = self.metadata.get(REPLAY_METADATA)
+        phases = replay.get("phases") if replay else None
+        if not isinstance(phases, list):
+            return None
+        for phase in phases:
+            if isinstance(phase, dict) and str(phase.get("name", "")).startswith("playback"):
+                start, end = phase.get("start_s"), phase.get("end_s")
+                if not all(isinstance(v, int | float) and np.isfinite(v) for v in (start, end)):
+                    return None
+                start_s, end_s = float(start), float(end)  # type: ignore[arg-type]
+                inside = 0.0 <= start_s < end_s <= self.trajectory.duration_s + 1e-6
+                return (start_s, end_s) if inside else None
+        return None
 
     @functools.cached_property
     def sha256(self) -> str:

@@ -128,6 +128,31 @@ class JointTrajectory:
             arm=self.arm,
         )
 
+    def between(self, start_s: float, end_s: float) -> JointTrajectory:
+        """The samples at ``start_s <= t <= end_s`` as a trajectory of their own: times
+        from its first sample, ``t0_ns`` that sample's log time, the gaps inside it.
+
+        Raises:
+            InputError: fewer than two samples in the window.
+        """
+        keep = (self.time_s >= start_s - 1e-9) & (self.time_s <= end_s + 1e-9)
+        if np.count_nonzero(keep) < 2:
+            raise InputError(f"no samples between {start_s:.3f} and {end_s:.3f} s",
+                             path=self.source)  # fmt: skip
+        t = self.time_s[keep]
+        first = float(t[0])
+        gaps = tuple((a - first, b - first) for a, b in self.gaps_s if a >= first and b <= t[-1])
+        return JointTrajectory(
+            time_s=t - first,
+            q_rad=self.q_rad[keep],
+            finger_m=self.finger_m[keep],
+            joint_names=self.joint_names,
+            t0_ns=self.t0_ns + int(round(first * 1e9)),
+            source=self.source,
+            gaps_s=gaps,
+            arm=self.arm,
+        )
+
 
 def _prefixed(names: Sequence[str], wanted: Sequence[str]) -> dict[str, int] | None:
     """Indices of ``wanted`` among ``names``, exactly or all with one common prefix."""

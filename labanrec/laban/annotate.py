@@ -188,6 +188,13 @@ class Annotation:
         expected: The expression the recording was meant to show (or None).
         violations: Labels that differ from ``expected``.
         best_matches: The expression(s) of the six that fit best, and how many labels match.
+        window_s: The part of the source measured (start, end; seconds from its first
+            sample, the clock of every time here), or None for all of it: a replay log's
+            first playback phase.
+        segmented_by: How the movements were found: "waypoints" (the session's, visited
+            in order) or "stops".
+        notes: What the reader should know about what was measured (a window, waypoints
+            the path does not visit).
     """
 
     source: str
@@ -201,6 +208,9 @@ class Annotation:
     expected: str | None = None
     violations: tuple[Violation, ...] = ()
     best_matches: tuple[tuple[str, int], ...] = ()
+    window_s: tuple[float, float] | None = None
+    segmented_by: str = "stops"
+    notes: tuple[str, ...] = ()
 
     @property
     def passed(self) -> bool | None:
@@ -223,6 +233,9 @@ class Annotation:
             "passed": self.passed,
             "violations": [v.__dict__ for v in self.violations],
             "best_matches": [{"expression": n, "matching_labels": k} for n, k in self.best_matches],
+            "window_s": None if self.window_s is None else list(self.window_s),
+            "segmented_by": self.segmented_by,
+            "notes": list(self.notes),
         }
 
 
@@ -533,7 +546,9 @@ def measure_labels(
 @dataclass(frozen=True)
 class AnnotatedTrajectory:
     """An annotation with the trajectory and the kinematics it was measured on, so that a
-    viewer or a figure draws what was measured without loading and computing it again."""
+    viewer or a figure draws what was measured without loading and computing it again
+    (the whole file's, on its clock: the annotation's ``window_s`` says which part of it
+    was measured)."""
 
     annotation: Annotation
     trajectory: JointTrajectory
@@ -638,22 +653,36 @@ def annotate_trajectory(
     """
     read = _read_source(source, topic, joints, arm)
     trajectory, recording = read.trajectory, read.recording
-    if trajectory.duration_s < 0.5:
-        raise InputError(
-            f"recording too short ({trajectory.duration_s:.2f} s)", path=trajectory.source
-        )
-    kin = D.kinematics(trajectory)
+    window = None if recording is None else recording.playback_window_s
+    measured = trajectory if window is None else trajectory.between(*window)
+    notes: list[str] = []
+    where = ""
+    if window is not None:
+        where = f" in the replay's playback ({window[0]:.2f}-{window[1]:.2f} s)"
+        notes.append(f"replay log: its playback ({window[0]:.2f}-{window[1]:.2f} s) "
+                     "measured, without the moves labanrec adds")  # fmt: skip
+    if measured.duration_s < 0.5:
+        raise InputError(f"recording too short{where} ({measured.duration_s:.2f} s)",
+                         path=trajectory.source)  # fmt: skip
+    # The whole file's kinematics (its filters see past the window's edges), then the window.
+    whole = D.kinematics(trajectory)
+    kin = whole if window is None else whole.between(*window)
     waypoints = None if recording is None else recording.waypoints_m
     names = None
     if recording is not None and recording.waypoint_names is not None:
         names = list(recording.waypoint_names)
-    movements = segment(kin, thresholds, waypoints, names)
+    split = segment(kin, thresholds, waypoints, names)
+    if split.unvisited:
+        missed = ", ".join(f"waypoint {k} ({name}) {d * 1000:.0f} mm"
+                           for k, name, d in split.unvisited)  # fmt: skip
+        notes.append(f"the path does not visit every waypoint in order (closest approach: "
+                     f"{missed}): movements found between stops")  # fmt: skip
+    movements = split.movements
     if not movements:
-        raise InputError(
-            "the end effector does not move (no movement found)", path=trajectory.source
-        )
+        raise InputError(f"the end effector does not move{where} (no movement found)",
+                         path=trajectory.source)  # fmt: skip
     reports = tuple(_movement_report(kin, m) for m in movements)
-    labels, shares = measure_labels(kin, trajectory, reports, thresholds)
+    labels, shares = measure_labels(kin, measured, reports, thresholds)
     annotation = Annotation(
         source=trajectory.source,
         duration_s=trajectory.duration_s,
@@ -663,11 +692,14 @@ def annotate_trajectory(
         form_shares=shares,
         summary={
             "movements": float(len(reports)),
-            "mean_rate_hz": trajectory.mean_rate_hz,
-            "gaps": float(len(trajectory.gaps_s)),
+            "mean_rate_hz": measured.mean_rate_hz,
+            "gaps": float(len(measured.gaps_s)),
             "peak_speed_m_s": float(np.max(kin.speed_m_s)),
         },
         thresholds=thresholds,
+        window_s=window,
+        segmented_by=split.by,
+        notes=tuple(notes),
     )
     annotation = replace(annotation, best_matches=best_matches(annotation))
     expression = get_expression(expect) if isinstance(expect, str) else expect
@@ -675,7 +707,7 @@ def annotate_trajectory(
         expression = read.expression
     if expression is not None:
         annotation = checked(annotation, expression)
-    return AnnotatedTrajectory(annotation, trajectory, kin, recording)
+    return AnnotatedTrajectory(annotation, trajectory, whole, recording)
 
 
 def _with_effort(expression: Expression, effort: dict[str, object]) -> Expression:
@@ -754,6 +786,7 @@ def format_annotation(annotation: Annotation) -> str:
     a = annotation
     lines = [
         f"{a.source}: {a.duration_s:.2f} s, {len(a.movements)} movements",
+        *(f"  note: {note}" for note in a.notes),
         "",
         f"{'feature':<14} {'label':<11} {'measured':>9} {'threshold':>9} {'margin':>8}  descriptor",
     ]

@@ -54,6 +54,7 @@ def annotation_messages(annotation: Annotation) -> list[dict[str, Any]]:
         return t0 + int(round(time_s * 1e9))
 
     out: list[dict[str, Any]] = []
+    start_s, end_s = annotation.window_s or (0.0, annotation.duration_s)  # what was measured
     for feature in FEATURES:
         label = annotation.labels[feature]
         out.append(
@@ -61,8 +62,8 @@ def annotation_messages(annotation: Annotation) -> list[dict[str, Any]]:
                 "kind": "label",
                 "feature": feature,
                 "value": label.value,
-                "start_ns": t0,
-                "end_ns": ns(annotation.duration_s),
+                "start_ns": ns(start_s),
+                "end_ns": ns(end_s),
                 "measured": label.measured,
                 "threshold": label.threshold,
                 "margin": label.margin,
@@ -182,6 +183,9 @@ def annotation_metadata(annotation: Annotation, source: Path | None) -> dict[str
             {"expression": n, "matching_labels": k} for n, k in annotation.best_matches
         ],
         "thresholds": annotation.thresholds.as_dict(),
+        "window_s": None if annotation.window_s is None else list(annotation.window_s),
+        "segmented_by": annotation.segmented_by,
+        "notes": list(annotation.notes),
     }
 
 

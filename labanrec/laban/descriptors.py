@@ -12,7 +12,7 @@ joint 6, the UR5's wrist 2) and the elbow half-way between them in the chain (jo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -93,6 +93,11 @@ class Kinematics:
     @property
     def speed_m_s(self) -> FloatArray:
         return np.linalg.norm(self.velocity_m_s, axis=1)
+
+    def between(self, start_s: float, end_s: float) -> Kinematics:
+        """The grid samples at ``start_s <= t <= end_s`` (times kept: the same clock)."""
+        keep = (self.time_s >= start_s - 1e-9) & (self.time_s <= end_s + 1e-9)
+        return Kinematics(**{f.name: getattr(self, f.name)[keep] for f in fields(self)})
 
     @property
     def dt_s(self) -> float:

@@ -2,8 +2,9 @@
 
 - Movements: for labanrec's own recordings, between the waypoints on the lines A, B, C
   (the session metadata names them): from leaving one waypoint to arriving at the next,
-  rests trimmed. For other recordings, between stops (speed below a threshold for a
-  minimum time).
+  rests trimmed, when the path visits each of them in order (within
+  :data:`WAYPOINT_REACH_M`). For other recordings, and for a part of a take (a window, a
+  take cut short), between stops (speed below a threshold for a minimum time).
 - Retreats (Shape Quality): maximal intervals in which the end effector moves away
   from the waypoint it is heading to, faster than a minimum speed, for a minimum
   duration and distance (after Moon et al.'s retract-type hesitations, laban-
@@ -111,10 +112,17 @@ def _trim(kin: Kinematics, start: int, end: int, limit: float) -> tuple[int, int
     return a, b
 
 
-def movements_between_waypoints(
-    kin: Kinematics, waypoints_m: FloatArray, names: list[str], th: Thresholds
-) -> list[tuple[int, int, str]]:
-    """Movements between known waypoints, visited in order (closest approaches)."""
+WAYPOINT_REACH_M = 0.05
+"""A waypoint counts as visited when the path comes this close to it (in order). Far above
+what taking, replaying or retiming a path moves it off its waypoints (labanrec's six: at
+most 1.7 mm; replayed: the same; retimed at twice the pace: 11 mm), far below the spacing
+of the paper's lines (0.25 m); a quarter of the closest pair's spacing when that is less."""
+
+
+def waypoint_approaches(kin: Kinematics, waypoints_m: FloatArray) -> tuple[list[int], FloatArray]:
+    """Where the path comes closest to each waypoint, visited in order (sample indices),
+    and how close (m): the interior waypoints one after the other, the first before the
+    second, the last after the one before it."""
     found = [0] * len(waypoints_m)
     distance = [np.linalg.norm(kin.position_m - w, axis=1) for w in waypoints_m]
     cursor = 0
@@ -123,11 +131,28 @@ def movements_between_waypoints(
         cursor = found[k]
     found[0] = int(np.argmin(distance[0][: max(found[1], 1)])) if len(found) > 1 else 0
     found[-1] = cursor + int(np.argmin(distance[-1][cursor:]))
+    closest = np.array([distance[k][i] for k, i in enumerate(found)])
+    return found, closest
+
+
+def reach_radius_m(waypoints_m: FloatArray) -> float:
+    """The radius within which a waypoint counts as visited (:data:`WAYPOINT_REACH_M`)."""
+    spacing = np.linalg.norm(np.diff(waypoints_m, axis=0), axis=1)
+    spacing = spacing[spacing > 0]
+    return min(WAYPOINT_REACH_M, float(np.min(spacing)) / 4) if len(spacing) else WAYPOINT_REACH_M
+
+
+def movements_between_waypoints(
+    kin: Kinematics, waypoints_m: FloatArray, names: list[str], th: Thresholds
+) -> list[tuple[int, int, str]]:
+    """Movements between known waypoints, visited in order (closest approaches)."""
+    found, _ = waypoint_approaches(kin, waypoints_m)
     limit = stop_speed(kin, th)
     out = []
     for k in range(len(found) - 1):
         a, b = _trim(kin, found[k], found[k + 1], limit)
-        out.append((a, b, f"{names[k]}->{names[k + 1]}"))
+        if b > a:
+            out.append((a, b, f"{names[k]}->{names[k + 1]}"))
     return out
 
 
@@ -253,23 +278,49 @@ def via_points(
     return tuple(out)
 
 
+@dataclass(frozen=True)
+class Segmentation:
+    """How a trajectory was split into movements.
+
+    Attributes:
+        movements: The movements, in time order.
+        by: "waypoints" (the session's, all visited in order) or "stops".
+        unvisited: (position in the order from 1, name, closest approach in m) of each
+            waypoint the path does not come within :func:`reach_radius_m` of, in order
+            (then the split is by stops: a window of a take, a take cut short, a replay of
+            part of one).
+    """
+
+    movements: tuple[Movement, ...]
+    by: str
+    unvisited: tuple[tuple[int, str, float], ...] = ()
+
+
 def segment(
     kin: Kinematics,
     th: Thresholds,
     waypoints_m: FloatArray | None = None,
     waypoint_names: list[str] | None = None,
-) -> list[Movement]:
-    """Split a trajectory into movements, with their via points and retreats."""
+) -> Segmentation:
+    """Split a trajectory into movements, with their via points and retreats: between the
+    waypoints when the path visits each of them in order, else between stops."""
+    unvisited: tuple[tuple[int, str, float], ...] = ()
+    spans = None
     if waypoints_m is not None and len(waypoints_m) >= 2:
         names = waypoint_names or [str(i) for i in range(len(waypoints_m))]
-        spans = movements_between_waypoints(kin, waypoints_m, names, th)
-    else:
+        _, closest = waypoint_approaches(kin, waypoints_m)
+        radius = reach_radius_m(waypoints_m)
+        unvisited = tuple((k + 1, names[k], float(d)) for k, d in enumerate(closest) if d > radius)
+        if not unvisited:
+            spans = movements_between_waypoints(kin, waypoints_m, names, th)
+    by = "stops" if spans is None else "waypoints"
+    if spans is None:
         spans = movements_between_stops(kin, th)
     out = []
     for a, b, label in spans:
         retreats = find_retreats(kin, a, b, th)
         out.append(Movement(a, b, label, via_points(kin, a, b, retreats, th), tuple(retreats)))
-    return out
+    return Segmentation(tuple(out), by, unvisited)
 
 
 def _advancing(movement: Movement) -> npt.NDArray[np.bool_]:

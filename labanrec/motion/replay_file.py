@@ -29,7 +29,7 @@ from types import TracebackType
 from labanrec.io import mcapfile
 from labanrec.io.blocks import BlockWriter
 from labanrec.io.mcapfile import RecordingWriter
-from labanrec.io.recording import SESSION_METADATA, Recording
+from labanrec.io.recording import REPLAY_METADATA, SESSION_METADATA, Recording
 from labanrec.motion.playback import (
     CONTROL_RATE_HZ,
     DT_S,
@@ -42,7 +42,6 @@ from labanrec.robot.arm import Arm
 from labanrec.robot.limits import FloatArray
 from labanrec.version import __version__
 
-REPLAY_METADATA = "labanrec.replay"
 PHASE_TOPIC = "/labanrec/phases"
 LOG_TOPIC = "/labanrec/log"
 LOG_NAME = "labanrec.replay"

@@ -1137,7 +1137,7 @@ def _movements(
 ) -> tuple[_SourcePath, list[_Movement]]:
     """The source path and the movements (see :func:`_plan_segments`), as annotate splits them."""
     kin = D.kinematics(trajectory)
-    found = segment(kin, DEFAULT_THRESHOLDS, waypoints_m, waypoint_names)
+    found = segment(kin, DEFAULT_THRESHOLDS, waypoints_m, waypoint_names).movements
     if not found:
         raise InputError("no movement to retime: the end effector does not move",
                          path=trajectory.source)  # fmt: skip
