@@ -108,3 +108,7 @@ def test_each_recording_replays_from_home(demo: DemoRun, name: str) -> None:
     lo, hi = n_move, int(round(play["end_s"] / DT_S))
     labels = annotate((measured.time_s[lo:hi], measured.q_rad[lo:hi])).label_values()
     assert labels == annotate(RECORDINGS / f"{name}.mcap").label_values()
+    # The replay log itself: annotate measures its playback, by the session's waypoints.
+    whole = annotate(out)
+    assert whole.window_s == (play["start_s"], play["end_s"]) and whole.segmented_by == "waypoints"
+    assert whole.label_values() == labels and whole.passed
