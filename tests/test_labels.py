@@ -19,6 +19,8 @@ from labanrec.laban.annotate import FEATURES, annotate, checked, expected_labels
 from labanrec.laban.descriptors import kinematics
 from labanrec.laban.expressions import BUILTIN_EXPRESSIONS, load_expression_file
 from labanrec.laban.hand_noise import TREMOR_RMS_M, with_hand_noise
+from labanrec.motion.stream import limit_shares
+from labanrec.sim.teaching import TEACHING_TABLE, plan_hand
 
 from .conftest import RECORDINGS
 from .test_annotate import _line, _synthetic
@@ -178,3 +180,22 @@ def test_a_malformed_stored_expression_is_one_line_naming_the_file(tmp_path: Pat
     assert code == 2
     lines = err.getvalue().strip().splitlines()
     assert len(lines) == 1 and str(path) in lines[0] and "labanrec.session" in lines[0], lines
+
+
+def test_a_light_weight_expression_is_recorded_light(tmp_path: Path) -> None:
+    """Light Weight (the end-effector joints actuate freely): the hand turns the free
+    flange as it moves, so the take annotates Light and passes its check; the turn is
+    the teaching table's, and the take stays inside the limits at 1 kHz. A Strong plan
+    holds the flange still."""
+    path = tmp_path / "airy.toml"
+    path.write_text(PROUD.replace('"proud"', '"airy"').replace('"strong"', '"light"'))
+    out = _record(path, rate_hz=1000)
+    annotation = annotate(out)
+    assert annotation.expected == "airy" and annotation.passed, annotation.violations
+    weight = annotation.labels["weight"]
+    assert weight.value == "light" and not weight.uncertain
+    assert abs(weight.measured - TEACHING_TABLE.light_wrist_turn_deg) < 1.0
+    shares = limit_shares(load_trajectory(out).q_rad)  # a take ends as the hand lets go
+    assert max(shares.values()) < 1.0, shares
+    strong = plan_hand(BUILTIN_EXPRESSIONS["shy"], dt_s=1e-3)
+    assert strong.wrist_turn_rad is None

@@ -58,6 +58,8 @@ _TEACHING_DOC = {
     "tremor_m": "RMS of the hand's seeded, smooth tremor (m)",
     "tremor_hz": "highest tremor frequency (Hz)",
     "duration_jitter": "seeded relative jitter of each movement's duration",
+    "light_wrist_turn_deg": "Light Weight: how far the hand turns the free flange (the last "
+    "joint) in each movement, one way, then back in the next (deg)",
 }
 
 

@@ -44,6 +44,11 @@ HAND_STIFFNESS_N_M = 3000.0
 HAND_DAMPING_N_S_M = 150.0
 """Damping of the virtual hand's grip along the spring."""
 
+HAND_TURN_STIFFNESS_NM_RAD = 40.0
+"""Light Weight: the torsional stiffness of the hand's grip on the free flange (the last
+joint), with which it turns it (labanrec's choice: it follows the hand's turn within a
+few degrees; the drive's own spring there is soft, ``light_stiffness_nm_rad``)."""
+
 EE_SITE = "ee"
 HAND_BODY = "virtual_hand"
 HAND_SITE = "virtual_hand_grip"

@@ -178,6 +178,14 @@ class TeachingSession:
         update = controller.update
         ramp = controller.step
         spring = controller.spring_rad
+        # Light Weight: the hand turns the free flange (a torque on the last joint, applied
+        # by the hand, so not in the logged drive effort); Strong: it holds it still.
+        turn = self.plan.wrist_turn_rad
+        last = dof - 1
+        turn_to = float(self.q_start_rad[last])
+        applied = data.qfrc_applied
+        wrist = int(ids.arm_qpos[last])
+        k_turn = scene.HAND_TURN_STIFFNESS_NM_RAD
         for start in range(0, total, block_steps):
             n = min(block_steps, total - start)
             q = np.empty((n, nq))
@@ -192,6 +200,8 @@ class TeachingSession:
                     update(data)
                 ramp()
                 mocap[:] = hand_plan[step]
+                if turn is not None:
+                    applied[wrist] = k_turn * (turn_to + turn[step] - qpos[last])
                 step_fn(model, data)
                 q[i] = qpos
                 dq[i] = qvel

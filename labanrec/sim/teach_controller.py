@@ -16,7 +16,9 @@ stages (they run at every 1 kHz physics step, in C) and a slower reference updat
   drag the end effector anywhere) and stiff in orientation and posture (the form holds);
 - Strong Weight: joint 7 and the fingers get a stiff, well-damped impedance to their
   initial values and never have their reference moved. Light Weight gives joint 7 a
-  soft impedance.
+  soft impedance, and the hand turns the free flange as it moves (the teaching table's
+  ``light_wrist_turn_deg``; a torque the hand applies, :data:`~labanrec.sim.scene.
+  HAND_TURN_STIFFNESS_NM_RAD`, so not part of the drives' logged effort).
 
 The joint torque the robot's drives apply (logged as JointState effort) is the actuator
 force (gravity compensation) plus the impedance torque

@@ -37,6 +37,7 @@ while the same seed gives the same take.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -44,7 +45,7 @@ import numpy as np
 import numpy.typing as npt
 
 from labanrec.laban.expressions import Expression
-from labanrec.laban.vocabulary import Directional, Flow, Space, Time
+from labanrec.laban.vocabulary import Directional, Flow, Space, Time, Weight
 from labanrec.robot.workspace import LINE_ORDER
 
 FloatArray = npt.NDArray[np.floating[Any]]
@@ -75,6 +76,9 @@ class TeachingTable:
         tremor_m: Amplitude of the hand's smooth tremor.
         tremor_hz: Corner frequency of the tremor.
         duration_jitter: Relative jitter of movement durations.
+        light_wrist_turn_deg: Light Weight: how far the hand turns the free flange (the
+            last joint) during each movement, one way in one movement and back in the
+            next.
     """
 
     sustained_speed_m_s: float = 0.09
@@ -97,6 +101,7 @@ class TeachingTable:
     tremor_m: float = 0.0008
     tremor_hz: float = 1.5
     duration_jitter: float = 0.04
+    light_wrist_turn_deg: float = 15.0
 
     def as_dict(self) -> dict[str, object]:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -132,12 +137,15 @@ class HandPlan:
         position_m: Hand positions (N, 3), base frame.
         events: Waypoints, via points, retreats and movements in time order.
         waypoints_m: The four waypoints (A, B, C, A), (4, 3).
+        wrist_turn_rad: (N,) how far the hand has turned the last joint from its start,
+            or None: it holds the flange still (Strong Weight).
     """
 
     dt_s: float
     position_m: FloatArray
     events: tuple[PlanEvent, ...]
     waypoints_m: FloatArray
+    wrist_turn_rad: FloatArray | None = None
 
     @property
     def duration_s(self) -> float:
@@ -477,4 +485,21 @@ def plan_hand(
     position = position + _tremor(rng, len(position), dt_s, table)
     position.setflags(write=False)
     events = sorted(timeline.events, key=lambda e: (e.start_s, e.kind))
-    return HandPlan(dt_s=dt_s, position_m=position, events=tuple(events), waypoints_m=waypoints)
+    turn = None
+    if effort.weight is Weight.LIGHT:
+        turn = _wrist_turn(events, len(position), dt_s, math.radians(table.light_wrist_turn_deg))
+    return HandPlan(dt_s=dt_s, position_m=position, events=tuple(events), waypoints_m=waypoints,
+                    wrist_turn_rad=turn)  # fmt: skip
+
+
+def _wrist_turn(events: list[PlanEvent], n: int, dt_s: float, turn_rad: float) -> FloatArray:
+    """Light Weight's flange turn (n,): through each movement a quintic (zero velocity and
+    acceleration at its ends) by ``turn_rad``, one way in one movement, back in the next."""
+    t = np.arange(n) * dt_s
+    out = np.zeros(n)
+    movements = [e for e in events if e.kind == "movement" and e.end_s > e.start_s]
+    for k, m in enumerate(movements):
+        tau = np.clip((t - m.start_s) / (m.end_s - m.start_s), 0.0, 1.0)
+        out += (1.0 if k % 2 == 0 else -1.0) * turn_rad * _min_jerk(tau)
+    out.setflags(write=False)
+    return out
