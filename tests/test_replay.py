@@ -14,9 +14,12 @@ from labanrec.errors import CheckFailed
 from labanrec.io import mcapfile
 from labanrec.io.mcapfile import RecordingWriter
 from labanrec.io.recording import read_recording
+from labanrec.laban.annotate import annotate
+from labanrec.laban.vocabulary import Time
 from labanrec.motion.playback import DT_S, LoggedRows, PreflightFailed
 from labanrec.motion.replay import ReplayOptions, replay
 from labanrec.motion.replay_file import ReplayLogWriter
+from labanrec.motion.retime import RetimeRequest, retime
 from labanrec.motion.stream import CHECK_SHARE, at_rest_around, limit_violations
 
 from .conftest import RECORDINGS, SCHEMAS
@@ -267,3 +270,19 @@ def test_log_written_as_it_runs_holds_the_result_and_nothing_is_left_on_failure(
         log.rows(LoggedRows(0, two, two, two, two, two, two))
         log.finish(result)
     assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
+
+
+def test_a_retimed_take_replays_with_the_effort_its_retiming_asked_for(tmp_path: Path) -> None:
+    """Angry retimed Sustained, then replayed: the replay log carries the retiming's record
+    (its expected Effort), so annotating the log checks it against Sustained, and passes,
+    instead of against the take's own Sudden."""
+    retimed = tmp_path / "angry.sustained.mcap"
+    retime(RECORDINGS / "angry.mcap", retimed, RetimeRequest(time=Time.SUSTAINED))
+    out = tmp_path / "angry.sustained.replay.mcap"
+    replay(retimed, out)
+    meta = mcapfile.read_metadata(out)
+    assert meta["labanrec.retime"] == mcapfile.read_metadata(retimed)["labanrec.retime"]
+    assert meta["labanrec.session"]["expression"]["effort"]["time"] == "sudden"
+    checked = annotate(out)
+    assert checked.labels["time"].value == "sustained"
+    assert checked.passed, checked.violations

@@ -8,7 +8,8 @@ Channels: ``/joint_states`` (measured: position, velocity, the applied joint tor
 message per phase, log time = its start), and ``/labanrec/log`` (``rcl_interfaces/msg/Log``:
 a line where each phase starts and the result at the end, for Rerun and Foxglove, which
 do not decode schemaless JSON).
-Metadata: the source's ``labanrec.session`` (so the annotator knows the expression) and
+Metadata: the source's ``labanrec.session`` (so the annotator knows the expression), its
+``labanrec.retime`` when it was retimed (the Effort the retiming asked for), and
 ``labanrec.replay`` (``schemas/json/labanrec.replay.schema.json``): the source file and
 its SHA-256, the options, the gains, the phases, the tracking error (RMS and maximum per
 joint in rad, at the end effector in mm) and the result.
@@ -29,7 +30,12 @@ from types import TracebackType
 from labanrec.io import mcapfile
 from labanrec.io.blocks import BlockWriter
 from labanrec.io.mcapfile import RecordingWriter
-from labanrec.io.recording import REPLAY_METADATA, SESSION_METADATA, Recording
+from labanrec.io.recording import (
+    REPLAY_METADATA,
+    RETIME_METADATA,
+    SESSION_METADATA,
+    Recording,
+)
 from labanrec.motion.playback import (
     CONTROL_RATE_HZ,
     DT_S,
@@ -167,6 +173,9 @@ class ReplayLogWriter:
             self._begin(result.q_rad[0] if len(result.q_rad) else None)
         if source.session:
             writer.add_metadata(SESSION_METADATA, source.session)
+        retimed = source.metadata.get(RETIME_METADATA)
+        if retimed:
+            writer.add_metadata(RETIME_METADATA, retimed)
         writer.add_metadata(REPLAY_METADATA, replay_metadata(source, self._options, result))
         for phase in result.phases:
             writer.write_json_schemaless(
