@@ -145,6 +145,7 @@ def session_metadata(session: TeachingSession, config: RecordConfig) -> dict[str
         "hand_spring": {
             "stiffness_n_m": scene.HAND_STIFFNESS_N_M,
             "damping_n_s_m": scene.HAND_DAMPING_N_S_M,
+            "turn_stiffness_nm_rad": scene.HAND_TURN_STIFFNESS_NM_RAD,  # Light Weight's turn
         },
         "plan_events": session.plan.as_dict(),
         "time_base": "simulated time from the start of the take",
