@@ -188,3 +188,29 @@ def test_one_path_one_shortest_duration(tmp_path: Path) -> None:
     assert answers[0] == pytest.approx(answers[1], rel=1e-9)
     retime(source, tmp_path / "x.mcap", RetimeRequest(duration_s=answers[0]))
     _check_output(tmp_path / "x.mcap", source)
+
+
+def test_the_expected_effort_follows_most_movements_and_an_earlier_retiming(
+    tmp_path: Path,
+) -> None:
+    """What a retimed take should read, which annotate checks it against: one movement of
+    three made Sudden leaves Shy Sustained (the label is the median over movements), two
+    make it Sudden; a retimed take retimed again keeps the first retiming's Time. Each
+    retimed file then passes its check."""
+
+    def expected(path: Path) -> dict[str, str]:
+        return dict(mcapfile.read_metadata(path)["labanrec.retime"]["expected_effort"])
+
+    one = _retime(tmp_path, "shy", RetimeRequest(time=Time.SUDDEN, movements=(2,)), "one")
+    two = _retime(tmp_path, "shy", RetimeRequest(time=Time.SUDDEN, movements=(2, 3)), "two")
+    sudden = _retime(tmp_path, "shy", RetimeRequest(time=Time.SUDDEN), "sudden")
+    again = tmp_path / "shy.sudden.free.mcap"
+    retime(sudden, again, RetimeRequest(flow=Flow.FREE, waypoints=3))
+    assert expected(one)["time"] == "sustained"
+    assert expected(two)["time"] == "sudden"
+    assert expected(again)["time"] == "sudden" and expected(again)["flow"] == "free"
+    for path in (one, two, again):
+        annotation = annotate(path)
+        assert annotation.passed, (path.name, annotation.violations)
+    assert annotate(one).labels["time"].value == "sustained"
+    assert annotate(two).labels["time"].value == "sudden"

@@ -49,6 +49,38 @@ def _inverse_dynamics(arm: Arm, q: Any, dq: Any, dt_s: float) -> Any:
     return np.ascontiguousarray(tau[:, columns])
 
 
+def expected_effort(
+    source: Recording,
+    request: RetimeRequest,
+    result: RetimedTrajectory,
+    session: Mapping[str, object],
+) -> dict[str, str]:
+    """The Effort the retimed take should read as a whole (``expected_effort``).
+
+    It starts from what the source should read: the session's expression, with the Effort
+    of the source's own retiming when it was retimed before. A requested Time or Flow
+    replaces it when the request changes at least half of the movements (all of them, or
+    ``--movement`` naming that many): the annotator labels a take by the median over its
+    movements, so one movement made Sudden in three leaves the take Sustained.
+    """
+    effort: dict[str, str] = {}
+    expression = session.get("expression") if session else None
+    if isinstance(expression, dict) and isinstance(expression.get("effort"), dict):
+        effort = {str(k): str(v) for k, v in expression["effort"].items()}
+    earlier = source.metadata.get(RETIME_METADATA)
+    asked = earlier.get("expected_effort") if earlier else None
+    if isinstance(asked, dict):
+        effort.update({str(k): str(v) for k, v in asked.items()})
+    total = sum(1 for s in result.segments if s.kind == "movement")
+    changed = len(set(request.movements)) if request.movements else total
+    if 2 * changed >= total:
+        if request.time is not None:
+            effort["time"] = request.time.value
+        if request.flow is not None:
+            effort["flow"] = request.flow.value
+    return effort
+
+
 def retime_metadata(
     source: Recording,
     request: RetimeRequest,
@@ -56,14 +88,7 @@ def retime_metadata(
     session: Mapping[str, object],
 ) -> dict[str, object]:
     """The ``labanrec.retime`` metadata record."""
-    effort = {}
-    expression = session.get("expression") if session else None
-    if isinstance(expression, dict) and isinstance(expression.get("effort"), dict):
-        effort = dict(expression["effort"])
-    if request.time is not None:
-        effort["time"] = request.time.value
-    if request.flow is not None:
-        effort["flow"] = request.flow.value
+    effort = expected_effort(source, request, result, session)
     return {
         "schema_version": RETIME_SCHEMA_VERSION,
         "labanrec_version": __version__,
