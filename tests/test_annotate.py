@@ -189,6 +189,11 @@ def test_a_replay_log_is_measured_over_its_first_playback(tmp_path: Path) -> Non
     }
     whole = annotate((log.trajectory.time_s, log.trajectory.q_rad))
     assert whole.window_s is None and len(whole.movements) > 3
+    # A replay at another --rate says that its pace is the replay's.
+    record = dict(log.metadata["labanrec.replay"])
+    record["options"] = {**record["options"], "rate": 0.5}
+    slowed = dataclasses.replace(log, metadata={**log.metadata, "labanrec.replay": record})
+    assert any("0.5x the log's pace" in note for note in annotate(slowed).notes)
 
 
 def test_a_take_cut_short_is_split_between_stops(tmp_path: Path) -> None:

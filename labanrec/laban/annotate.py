@@ -39,7 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from labanrec.errors import ExpressionError, InputError
-from labanrec.io.recording import RETIME_METADATA, Recording, read_recording
+from labanrec.io.recording import REPLAY_METADATA, RETIME_METADATA, Recording, read_recording
 from labanrec.io.trajectory import JointTrajectory, trajectory_from_arrays
 from labanrec.laban import descriptors as D
 from labanrec.laban.expressions import (
@@ -624,6 +624,14 @@ def session_expression(recording: Recording) -> Expression | None:
     return _with_effort(expression, effort) if isinstance(effort, dict) else expression
 
 
+def _replay_rate(recording: Recording | None) -> float:
+    """The ``--rate`` a replay log was played at (1 when it does not say)."""
+    replay = None if recording is None else recording.metadata.get(REPLAY_METADATA)
+    options = replay.get("options") if replay else None
+    rate = options.get("rate") if isinstance(options, dict) else None
+    return float(rate) if isinstance(rate, int | float) and rate > 0 else 1.0
+
+
 def annotate_trajectory(
     source: str | Path | Recording | JointTrajectory | tuple[npt.ArrayLike, npt.ArrayLike],
     *,
@@ -661,6 +669,10 @@ def annotate_trajectory(
         where = f" in the replay's playback ({window[0]:.2f}-{window[1]:.2f} s)"
         notes.append(f"replay log: its playback ({window[0]:.2f}-{window[1]:.2f} s) "
                      "measured, without the moves labanrec adds")  # fmt: skip
+        rate = _replay_rate(recording)
+        if rate != 1.0:
+            notes.append(f"replayed at {rate:g}x the log's pace (--rate): Time and the "
+                         "speeds are the replay's, not the source's")  # fmt: skip
     if measured.duration_s < 0.5:
         raise InputError(f"recording too short{where} ({measured.duration_s:.2f} s)",
                          path=trajectory.source)  # fmt: skip
