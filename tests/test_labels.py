@@ -20,6 +20,7 @@ from labanrec.laban.descriptors import kinematics
 from labanrec.laban.expressions import BUILTIN_EXPRESSIONS, load_expression_file
 from labanrec.laban.hand_noise import TREMOR_RMS_M, with_hand_noise
 from labanrec.motion.stream import limit_shares
+from labanrec.sim.checks import check_recording
 from labanrec.sim.teaching import TEACHING_TABLE, plan_hand
 
 from .conftest import RECORDINGS
@@ -197,5 +198,7 @@ def test_a_light_weight_expression_is_recorded_light(tmp_path: Path) -> None:
     assert abs(weight.measured - TEACHING_TABLE.light_wrist_turn_deg) < 1.0
     shares = limit_shares(load_trajectory(out).q_rad)  # a take ends as the hand lets go
     assert max(shares.values()) < 1.0, shares
+    protocol = check_recording(out)  # the teaching protocol: the turn is not a fault
+    assert not protocol.strong and protocol.j7_range_deg > 10 and not protocol.violations
     strong = plan_hand(BUILTIN_EXPRESSIONS["shy"], dt_s=1e-3)
     assert strong.wrist_turn_rad is None

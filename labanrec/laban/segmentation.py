@@ -119,12 +119,14 @@ most 1.7 mm; replayed: the same; retimed at twice the pace: 11 mm), far below th
 of the paper's lines (0.25 m); a quarter of the closest pair's spacing when that is less."""
 
 
-def waypoint_approaches(kin: Kinematics, waypoints_m: FloatArray) -> tuple[list[int], FloatArray]:
-    """Where the path comes closest to each waypoint, visited in order (sample indices),
-    and how close (m): the interior waypoints one after the other, the first before the
-    second, the last after the one before it."""
+def waypoint_approaches(
+    position_m: FloatArray, waypoints_m: FloatArray
+) -> tuple[list[int], FloatArray]:
+    """Where a path (N, 3) comes closest to each waypoint, visited in order (sample
+    indices), and how close (m): the interior waypoints one after the other, the first
+    before the second, the last after the one before it."""
     found = [0] * len(waypoints_m)
-    distance = [np.linalg.norm(kin.position_m - w, axis=1) for w in waypoints_m]
+    distance = [np.linalg.norm(position_m - w, axis=1) for w in waypoints_m]
     cursor = 0
     for k in range(1, len(waypoints_m) - 1):
         found[k] = cursor + int(np.argmin(distance[k][cursor:]))
@@ -146,7 +148,7 @@ def movements_between_waypoints(
     kin: Kinematics, waypoints_m: FloatArray, names: list[str], th: Thresholds
 ) -> list[tuple[int, int, str]]:
     """Movements between known waypoints, visited in order (closest approaches)."""
-    found, _ = waypoint_approaches(kin, waypoints_m)
+    found, _ = waypoint_approaches(kin.position_m, waypoints_m)
     limit = stop_speed(kin, th)
     out = []
     for k in range(len(found) - 1):
@@ -308,7 +310,7 @@ def segment(
     spans = None
     if waypoints_m is not None and len(waypoints_m) >= 2:
         names = waypoint_names or [str(i) for i in range(len(waypoints_m))]
-        _, closest = waypoint_approaches(kin, waypoints_m)
+        _, closest = waypoint_approaches(kin.position_m, waypoints_m)
         radius = reach_radius_m(waypoints_m)
         unvisited = tuple((k + 1, names[k], float(d)) for k, d in enumerate(closest) if d > radius)
         if not unvisited:

@@ -17,6 +17,7 @@ import numpy as np
 from labanrec import robot
 from labanrec.errors import RecordingFormatError
 from labanrec.io import mcapfile
+from labanrec.laban.segmentation import waypoint_approaches
 from labanrec.robot.arm import Arm
 from labanrec.robot.arms import BUILTIN_ARMS, builtin_arm
 from labanrec.robot.workspace import LINE_ORDER
@@ -25,7 +26,8 @@ WAYPOINT_TOLERANCE_M = 0.02
 """The end effector must pass within this distance of each waypoint."""
 
 J7_TOLERANCE_DEG = 1.0
-"""The last joint (joint 7) must move less than this (Strong Weight)."""
+"""The last joint (joint 7) must move less than this (Strong Weight; under Light Weight
+the hand turns it, and it is not checked)."""
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,7 @@ class TeachingReport:
         j7_range_deg: Range of the last joint (joint 7 of a 7-DoF arm).
         position_margin_rad: Smallest distance to a position limit (negative = violated).
         velocity_ratio: Largest |dq| / dq_max over the arm joints.
+        strong: The take's expression has Strong Weight (the last joint held still).
     """
 
     path: Path
@@ -49,6 +52,7 @@ class TeachingReport:
     j7_range_deg: float
     position_margin_rad: float
     velocity_ratio: float
+    strong: bool = True
 
     @property
     def in_order(self) -> bool:
@@ -65,7 +69,7 @@ class TeachingReport:
                 out.append(f"waypoint {name} missed by {error * 1000:.1f} mm")
         if not self.in_order:
             out.append("waypoints not passed in the order A, B, C, A")
-        if self.j7_range_deg >= J7_TOLERANCE_DEG:
+        if self.strong and self.j7_range_deg >= J7_TOLERANCE_DEG:
             out.append(f"joint 7 moved {self.j7_range_deg:.2f} deg")
         if self.position_margin_rad < 0:
             out.append(f"position limit exceeded by {-self.position_margin_rad:.4f} rad")
@@ -108,15 +112,8 @@ def check_recording(path: str | Path, arm: Arm | None = None) -> TeachingReport:
     t_s = (batch.stamps_ns - batch.stamps_ns[0]) / 1e9
     ee = robot.kinematics(arm).ee_positions(q)
     # B, then C after B, then the first A before B and the last A after C.
-    distance = [np.linalg.norm(ee - point, axis=1) for point in waypoints]
-    found: list[int] = [0] * len(waypoints)
-    cursor = 0
-    for k in range(1, len(waypoints) - 1):
-        found[k] = cursor + int(np.argmin(distance[k][cursor:]))
-        cursor = found[k]
-    found[0] = int(np.argmin(distance[0][: max(found[1], 1)]))
-    found[-1] = cursor + int(np.argmin(distance[-1][cursor:]))
-    errors = [float(distance[k][i]) for k, i in enumerate(found)]
+    found, closest = waypoint_approaches(ee, waypoints)
+    errors = [float(d) for d in closest]
     times = [float(t_s[i]) for i in found]
     limits = arm.limits
     margin = float(np.min(np.minimum(q - limits.q_min_rad, limits.q_max_rad - q)))
@@ -130,4 +127,12 @@ def check_recording(path: str | Path, arm: Arm | None = None) -> TeachingReport:
         j7_range_deg=float(np.degrees(np.ptp(q[:, -1]))),
         position_margin_rad=margin,
         velocity_ratio=velocity_ratio,
+        strong=_weight_of(session) != "light",
     )
+
+
+def _weight_of(session: dict[str, object]) -> str:
+    """The Weight of the session's expression ("strong" when it does not say)."""
+    expression = session.get("expression")
+    effort = expression.get("effort") if isinstance(expression, dict) else None
+    return str(effort.get("weight", "strong")) if isinstance(effort, dict) else "strong"
