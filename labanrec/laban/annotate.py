@@ -644,6 +644,10 @@ def annotate_trajectory(
     """Measure and label the Laban features of a joint recording; return the annotation
     with the trajectory and kinematics behind it.
 
+    A replay log is measured over its first playback phase (``Annotation.window_s``);
+    movements are found between the session's waypoints when the path visits each in
+    order, else between stops (``Annotation.segmented_by``, ``notes``).
+
     Args:
         source: An MCAP path, a :class:`Recording`, a :class:`JointTrajectory`, or
             ``(time_s, q_rad)`` arrays.
