@@ -14,12 +14,14 @@ per two-pole threshold, the range each pole shows and the max-margin cut between
 beside the table's value; on the test part, the accuracy per feature with the table
 (``labanrec/laban/thresholds.py``) and every confusion.
 
-Run: ``python benchmarks/label_matrix.py [--quick] [--only FILTER] [--json OUT]`` (about
-20 minutes on a shared machine; ``--quick`` takes one cell in eight; ``--only`` the cells
-matching every ``key=value`` of a comma-separated filter, keys ``time``, ``space``,
-``flow``, ``form``, ``retreat`` (``none``, ``any``, ``spoke-like``, ``arc-like``) and
-``part``, e.g. ``--only time=sudden,flow=free,retreat=any``). A form that cannot hold a
-cell's path is reported, not counted.
+Run: ``python benchmarks/label_matrix.py [--quick] [--only FILTER] [--weight W]
+[--json OUT]`` (about 20 minutes on a shared machine; ``--quick`` takes one cell in
+eight; ``--only`` the cells matching every ``key=value`` of a comma-separated filter,
+keys ``time``, ``space``, ``flow``, ``form``, ``retreat`` (``none``, ``any``,
+``spoke-like``, ``arc-like``), ``weight`` and ``part``, e.g. ``--only
+time=sudden,flow=free,retreat=any``; ``--weight alternate`` makes every second cell
+Light, ``light`` all of them). A form that cannot hold a cell's path is reported, not
+counted.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from labanrec.laban.vocabulary import (  # noqa: E402
     ShapeForm,
     Space,
     Time,
+    Weight,
 )
 from tests.matrix_cells import cell_expression  # noqa: E402
 
@@ -81,18 +84,23 @@ class Cell:
         return "calibration" if self.place == 0 else "test"
 
 
-def cells() -> list[Cell]:
+def cells(weights: str = "strong") -> list[Cell]:
+    """The 96 cells; ``weights``: "strong" (the matrix as documented first), "light", or
+    "alternate" (Light in every second cell)."""
     out = []
     combos = itertools.product(Time, Space, Flow, ShapeForm, RETREATS)
     for i, (time_, space, flow, form, directional) in enumerate(combos):
         place = (i // 12 + list(ShapeForm).index(form) + i % 3) % 4
         u = PLACES[form][place]
+        light = weights == "light" or (weights == "alternate" and i % 2 == 1)
+        weight = Weight.LIGHT if light else Weight.STRONG
         name = (
             f"m{i:02d}-{time_.value[:3]}-{space.value[:3]}-{flow.value[:3]}-"
             f"{form.value[:4]}-{'none' if directional is None else directional.value[:3]}"
+            f"{'-light' if light else ''}"
         )
         expression = cell_expression(time_, space, flow, form, u, directional, name=name,
-                                     title=name)  # fmt: skip
+                                     title=name, weight=weight)  # fmt: skip
         out.append(Cell(i, expression, place, 1 + i % 5, RATES_HZ[(i // 4) % 4]))
     return out
 
@@ -105,6 +113,7 @@ def _cell_values(cell: Cell) -> dict[str, str]:
         "flow": effort.flow.value,
         "form": shape.form.value,
         "retreat": "none" if shape.directional is None else shape.directional.value,
+        "weight": effort.weight.value,
         "part": cell.part,
     }
 
@@ -184,6 +193,7 @@ _POLES = {
     "time": ("sustained", "sudden", "sudden_mean_speed_m_s"),
     "space": ("indirect", "direct", "direct_min_straightness"),
     "flow": ("bound", "free", "free_min_waypoints"),
+    "weight": ("strong", "light", "strong_max_wrist_range_deg"),
     "shape_quality": ("none", "retreating", "retreating_min_per_movement"),
     "directional": ("arc-like", "spoke-like", "spoke_min_straightness"),
 }
@@ -247,8 +257,14 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="one cell in eight")
     parser.add_argument("--only", help="key=value,... (time, space, flow, form, retreat, part)")
     parser.add_argument("--json", type=Path, help="write every row here")
+    parser.add_argument(
+        "--weight",
+        choices=("strong", "light", "alternate"),
+        default="strong",
+        help="the cells' Weight (alternate: Light in every second cell)",
+    )
     args = parser.parse_args()
-    selected = cells()
+    selected = cells(args.weight)
     if args.quick:
         selected = selected[::8]
     if args.only:

@@ -18,12 +18,14 @@ from labanrec.laban.vocabulary import (
 def cell_expression(
     time: Time, space: Space, flow: Flow, form: ShapeForm, u: float,
     directional: Directional | None = None, name: str = "cell", title: str = "Cell",
+    weight: Weight = Weight.STRONG,
 ) -> Expression:  # fmt: skip
-    """The cell's expression: Weight Strong, the waypoints at u, u + 0.02, u on A, B, C."""
+    """The cell's expression: Weight Strong unless given, the waypoints at u, u + 0.02, u
+    on A, B, C."""
     return Expression(
         name=name,
         title=title,
-        effort=Effort(time=time, space=space, flow=flow, weight=Weight.STRONG),
+        effort=Effort(time=time, space=space, flow=flow, weight=weight),
         shape=Shape(
             form=form,
             quality=None if directional is None else ShapeQuality.RETREATING,
