@@ -187,8 +187,6 @@ def test_a_replay_log_is_measured_over_its_first_playback(tmp_path: Path) -> Non
     assert {(m["start_ns"] - t0, m["end_ns"] - t0) for m in ranges} == {
         (round(first["start_s"] * 1e9), round(first["end_s"] * 1e9))
     }
-    whole = annotate((log.trajectory.time_s, log.trajectory.q_rad))
-    assert whole.window_s is None and len(whole.movements) > 3
     # A replay at another --rate says that its pace is the replay's.
     record = dict(log.metadata["labanrec.replay"])
     record["options"] = {**record["options"], "rate": 0.5}

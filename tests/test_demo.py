@@ -23,6 +23,7 @@ from labanrec.io import mcapfile
 from labanrec.io.trajectory import load_trajectory
 from labanrec.laban.annotate import annotate
 from labanrec.motion.playback import DT_S
+from tests import shipped
 from tests.conftest import EXPRESSION_NAMES, RECORDINGS
 from tests.test_replay import assert_within_limits, logged_command, read_command
 
@@ -105,10 +106,9 @@ def test_each_recording_replays_from_home(demo: DemoRun, name: str) -> None:
     # Tracking, the measured and commanded state of the same instant (the targets).
     assert max(meta["tracking"]["rms_rad"]) < 0.1e-3
     assert max(meta["tracking"]["max_rad"]) < 0.5e-3
-    lo, hi = n_move, int(round(play["end_s"] / DT_S))
-    labels = annotate((measured.time_s[lo:hi], measured.q_rad[lo:hi])).label_values()
-    assert labels == annotate(RECORDINGS / f"{name}.mcap").label_values()
-    # The replay log itself: annotate measures its playback, by the session's waypoints.
-    whole = annotate(out)
-    assert whole.window_s == (play["start_s"], play["end_s"]) and whole.segmented_by == "waypoints"
-    assert whole.label_values() == labels and whole.passed
+    # Annotating the replay log measures its playback, by the session's waypoints: the
+    # recording's labels, and its check passes.
+    replayed = annotate(out)
+    assert replayed.window_s == (play["start_s"], play["end_s"])
+    assert replayed.segmented_by == "waypoints" and replayed.passed
+    assert replayed.label_values() == shipped.annotation(name).label_values()
