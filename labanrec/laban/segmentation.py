@@ -145,10 +145,10 @@ def reach_radius_m(waypoints_m: FloatArray) -> float:
 
 
 def movements_between_waypoints(
-    kin: Kinematics, waypoints_m: FloatArray, names: list[str], th: Thresholds
+    kin: Kinematics, found: list[int], names: list[str], th: Thresholds
 ) -> list[tuple[int, int, str]]:
-    """Movements between known waypoints, visited in order (closest approaches)."""
-    found, _ = waypoint_approaches(kin.position_m, waypoints_m)
+    """Movements between known waypoints, visited in order: between their closest
+    approaches ``found`` (:func:`waypoint_approaches`), rests trimmed."""
     limit = stop_speed(kin, th)
     out = []
     for k in range(len(found) - 1):
@@ -310,11 +310,11 @@ def segment(
     spans = None
     if waypoints_m is not None and len(waypoints_m) >= 2:
         names = waypoint_names or [str(i) for i in range(len(waypoints_m))]
-        _, closest = waypoint_approaches(kin.position_m, waypoints_m)
+        found, closest = waypoint_approaches(kin.position_m, waypoints_m)
         radius = reach_radius_m(waypoints_m)
         unvisited = tuple((k + 1, names[k], float(d)) for k, d in enumerate(closest) if d > radius)
         if not unvisited:
-            spans = movements_between_waypoints(kin, waypoints_m, names, th)
+            spans = movements_between_waypoints(kin, found, names, th)
     by = "stops" if spans is None else "waypoints"
     if spans is None:
         spans = movements_between_stops(kin, th)
