@@ -404,6 +404,9 @@ def test_imported_file_goes_through_the_stages(
     assert "preflight ok" in capsys.readouterr().out
     assert main(["retime", str(out), "--speed", "0.8", "-o", str(tmp_path / "slow.mcap")]) == 0
     assert read_recording(tmp_path / "slow.mcap").trajectory.duration_s > 9.0
+    # No waypoint lines: each movement is named by its number once ("movement 1: ...").
+    printed = capsys.readouterr().out
+    assert "  movement 1: " in printed and "movement 1 1" not in printed
 
 
 # --------------------------------------------------------------------------- bad input

@@ -461,8 +461,10 @@ def retime(
     click.echo(f"wrote {target}: {result.duration_s:.2f} s; peak share of the limits: {ratios}")
     for segment in result.segments:
         if segment.kind == "movement":
+            # A log without waypoint lines labels its movements by number only.
+            label = "" if segment.label == str(segment.index) else f" {segment.label}"
             click.echo(
-                f"  movement {segment.index} {segment.label}: "
+                f"  movement {segment.index}{label}: "
                 f"{segment.src_end_s - segment.src_start_s:.2f} s -> {segment.duration_s:.2f} s "
                 f"({segment.flow}, {len(segment.waypoint_params) + 2} waypoints)"
             )
