@@ -440,6 +440,8 @@ def _csv(path: Path, rows: list[list[float]], header: str | None = None) -> Path
         ("empty_demo", "empty demonstration"),
         ("no_joint_state", "no sensor_msgs/msg/JointState topic"),
         ("npz_missing", "missing joints"),
+        ("slow_csv", "below 10 Hz (times in ns? give --time-column or --rate)"),
+        ("slow_bag", "below 10 Hz (labanrec reads logs of that rate or more)"),
     ],
 )
 def test_bad_input_is_refused_in_one_line_and_nothing_written(
@@ -476,6 +478,11 @@ def test_bad_input_is_refused_in_one_line_and_nothing_written(
             conn = writer.add_connection("/chatter", "std_msgs/msg/String", typestore=store)
             msg = store.types["std_msgs/msg/String"](data="hi")
             writer.write(conn, 1, store.serialize_cdr(msg, "std_msgs/msg/String"))
+    elif case == "slow_csv":
+        source = _csv(src / "slow.csv", [[k * 0.2, *row[1:]] for k, row in enumerate(good)])
+    elif case == "slow_bag":  # 5 Hz stamps: a bag's times are its own
+        slow = {"t": np.arange(20) * 0.2, "q": log["q"][:20]}
+        source = write_ros2_bag(src / "slow", slow, StoragePlugin.SQLITE3)
     else:
         source = src / "arrays.npz"
         np.savez(source, time_s=np.arange(20) / 100, position_rad=np.zeros((20, 6)))

@@ -279,8 +279,13 @@ def _checked(
             finger = None  # unusable fingers are held open (and said so) rather than refused
     rate = (len(t) - 1) / float(t[-1] - t[0])
     if rate < MIN_RATE_HZ:
+        # A bag's times are its messages' own; only a table's times can be misread.
+        stamped = time_source in ("header.stamp", "log time")
+        hint = "labanrec reads logs of that rate or more"
+        if not stamped:
+            hint = "times in ns? give --time-column or --rate"
         raise InputError(f"{label}sample rate {rate:.2f} Hz is below {MIN_RATE_HZ:.0f} Hz"
-                         " (times in ns? give --time-column or --rate)", path=path)  # fmt: skip
+                         f" ({hint})", path=path)  # fmt: skip
     return Episode(
         name=name,
         where=where,
