@@ -168,16 +168,25 @@ def test_the_arm_only_inverse_dynamics_are_the_whole_models(name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(BUILTIN_ARMS))
 def test_the_friction_the_feed_forward_cancels_is_the_one_mujoco_simulates(name: str) -> None:
-    """arm_friction_nm (Pinocchio's, from the URDF) is MuJoCo's frictionloss of the same
-    joints, and the feed-forward adds it against the commanded velocity (the xArm 7's 1 Nm;
-    nothing on the arms without friction)."""
+    """arm_friction_nm and arm_damping_nm_s_rad (Pinocchio's, from the URDF) are MuJoCo's
+    frictionloss and damping of the same joints; the feed-forward adds both against the
+    commanded velocity (the xArm 7's 1 Nm and 2-10 Nm s/rad; the Panda's 0.003 Nm s/rad),
+    and the replay's arm keeps the joint's own damping beside the controller's D gain."""
+    from labanrec.motion.playback import PlaybackSim, impedance_gains
     from labanrec.motion.stream import FRICTION_VELOCITY_RAD_S, feed_forward
     from labanrec.sim import scene
 
     arm = builtin_arm(name)
     kin = ArmKinematics(arm)
     model, ids = scene.build_model([], arm=arm)
-    np.testing.assert_array_equal(kin.arm_friction_nm, model.dof_frictionloss[list(ids.arm_qpos)])
+    arm_dofs = list(ids.arm_qpos)
+    np.testing.assert_array_equal(kin.arm_friction_nm, model.dof_frictionloss[arm_dofs])
+    np.testing.assert_array_equal(kin.arm_damping_nm_s_rad, model.dof_damping[arm_dofs])
+    held_m = np.array([value for _, value in arm.held_joints])
+    sim = PlaybackSim(arm.home_q_rad, held_m, arm)
+    _, kd = impedance_gains(arm)
+    np.testing.assert_allclose(sim.model.dof_damping[sim.arm_joints],
+                               kin.arm_damping_nm_s_rad + kd, rtol=0, atol=1e-12)  # fmt: skip
     rng = np.random.default_rng(5)
     q = arm.home_q_rad + 0.2 * rng.standard_normal((20, arm.dof))
     dq, ddq = 0.05 * rng.standard_normal((20, arm.dof)), rng.standard_normal((20, arm.dof))
@@ -186,5 +195,7 @@ def test_the_friction_the_feed_forward_cancels_is_the_one_mujoco_simulates(name:
     plain = kin.arm_motion_torque_nm(q, dq, ddq, held if len(held) else None)
     plain += scene.ARM_ARMATURE_KG_M2 * ddq
     expected = kin.arm_friction_nm * np.tanh(dq / FRICTION_VELOCITY_RAD_S)
+    expected += kin.arm_damping_nm_s_rad * dq
     np.testing.assert_allclose(ff - plain, expected, rtol=0, atol=1e-12)
     assert np.any(kin.arm_friction_nm) == (name == "xarm7")
+    assert np.any(kin.arm_damping_nm_s_rad) == (name != "ur5")

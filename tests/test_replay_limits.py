@@ -164,7 +164,7 @@ def test_the_planned_gravity_is_the_rnea_of_every_sample_to_a_milli_newton_metre
     """feed_forward's gravity torque (the RNEA at every GRAVITY_EVERY-th commanded state,
     interpolated) is within 1e-3 Nm of the RNEA at every sample, over a whole stream with
     its Ruckig moves (jerk steps), and its feed-forward is the RNEA without gravity of
-    every sample, exactly."""
+    every sample (with the rotor inertia and the URDF's viscous damping), exactly."""
     from labanrec.motion.stream import GRAVITY_EVERY, feed_forward
     from labanrec.robot.model import kinematics
     from labanrec.sim import scene
@@ -180,6 +180,8 @@ def test_the_planned_gravity_is_the_rnea_of_every_sample_to_a_milli_newton_metre
     exact = kin.gravity_nm(s.q_rad, plan.finger_m)[:, arm_v]
     assert np.max(np.abs(gravity - exact)) < 1e-3
     armature = scene.ARM_ARMATURE_KG_M2
-    np.testing.assert_allclose(ff, tau - exact + armature * s.ddq_rad_s2, rtol=0, atol=1e-9)
+    damping = kin.arm_damping_nm_s_rad * s.dq_rad_s
+    np.testing.assert_allclose(ff, tau - exact + armature * s.ddq_rad_s2 + damping, rtol=0,
+                               atol=1e-9)  # fmt: skip
     _, one_gravity = feed_forward(s.q_rad[:1], s.dq_rad_s[:1], s.ddq_rad_s2[:1], plan.finger_m)
     np.testing.assert_allclose(one_gravity, exact[:1], rtol=0, atol=1e-11)

@@ -21,9 +21,10 @@ as a real arm (a Panda's FCI, say) demands, on the file's arm (``--robot``):
 3. Playback: a joint impedance with feed-forward on the arm in MuJoCo. Each joint's
    actuator applies the spring (the P gain, against the commanded position) and the
    feed-forward: the inverse dynamics of the commanded motion (Pinocchio RNEA without
-   gravity, plus the rotor inertia and the URDF's joint friction, against the commanded
-   velocity) plus D times the commanded velocity, while the joint's damping (the D gain)
-   acts on its velocity, so the D term acts on the velocity error. Gravity is compensated
+   gravity, plus the rotor inertia and the URDF's joint friction and viscous damping,
+   against the commanded velocity) plus D times the commanded velocity, while a damping of
+   D (passive, beside the joint's own URDF damping, which the simulated arm keeps) acts on
+   its velocity, so the D term acts on the velocity error. Gravity is compensated
    by MuJoCo (body gravcomp through the actuators), from the same URDF. The 1 kHz loop
    runs natively (``mujoco.rollout``), in blocks checked afterwards (:class:`PlaybackSim`),
    simulated on a worker thread while the blocks before them are checked and logged.
@@ -680,8 +681,9 @@ class PlaybackSim:
 
     The impedance is MuJoCo's own: each arm joint's actuator applies ``ctrl - kp q`` (an
     affine bias), ``ctrl`` carrying ``kp q_cmd + kd dq_cmd`` plus the feed-forward, and the
-    joint's damping ``- kd dq`` (passive, integrated implicitly), so spring, damper and
-    feed-forward are one joint torque that needs no Python per step: the 1 kHz loop runs natively
+    damper ``- kd dq`` is added to the joint's own damping (passive, integrated implicitly;
+    the URDF's, which the feed-forward compensates), so spring, damper and feed-forward are
+    one joint torque that needs no Python per step: the 1 kHz loop runs natively
     (:func:`mujoco.rollout.rollout`, :data:`BLOCK_STEPS` control periods a call, on a worker
     thread up to :data:`AHEAD_BLOCKS` blocks ahead: :class:`_NativeLoop`). The checks of
     each step (torque, contact, tracking, velocity) are made on each block's states
@@ -739,7 +741,9 @@ class PlaybackSim:
         arm_act = list(ids.arm_actuators)
         model.actuator_biastype[arm_act] = mujoco.mjtBias.mjBIAS_AFFINE
         model.actuator_biasprm[arm_act, :3] = np.stack([np.zeros(dof), -kp, np.zeros(dof)], axis=1)
-        model.dof_damping[list(ids.arm_qpos)] = kd  # the damper: passive, integrated implicitly
+        # The damper: passive, integrated implicitly, on top of the joint's own (the URDF's
+        # viscous damping, part of the arm's physics as in a recording).
+        model.dof_damping[list(ids.arm_qpos)] += kd
         model.actuator_ctrllimited[arm_act] = 0  # ctrl carries kp q_cmd: no control range
         # Spring + damper + feed-forward + gravity is held within the torque limits by the
         # checks; the actuators' own range is only a backstop, with room for what the

@@ -451,8 +451,9 @@ def feed_forward(
     q: FloatArray, dq: FloatArray, ddq: FloatArray, finger_m: FloatArray, arm: Arm | None = None
 ) -> tuple[FloatArray, FloatArray]:
     """Inverse dynamics without gravity (Pinocchio RNEA on the model of ``arm``, the
-    default arm when None) plus the rotor inertia and the joints' Coulomb friction (see
-    :data:`FRICTION_VELOCITY_RAD_S`; none on the Panda), and the gravity torque (see
+    default arm when None) plus the rotor inertia, the joints' Coulomb friction (see
+    :data:`FRICTION_VELOCITY_RAD_S`; none on the Panda) and their viscous damping (the
+    URDF's ``<dynamics damping>`` times the commanded velocity), and the gravity torque (see
     :data:`GRAVITY_EVERY`), of commanded states (N, dof) each; the held joints
     (``finger_m``) held still."""
     robot_arm = _arm(arm)
@@ -473,6 +474,9 @@ def feed_forward(
     friction = kin.arm_friction_nm
     if np.any(friction):
         ff += friction * np.tanh(np.asarray(dq) / FRICTION_VELOCITY_RAD_S)
+    damping = kin.arm_damping_nm_s_rad
+    if np.any(damping):
+        ff += damping * np.asarray(dq)
     return ff, gravity
 
 

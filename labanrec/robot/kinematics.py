@@ -254,6 +254,12 @@ class ArmKinematics:
         ``frictionloss``)."""
         return np.asarray(self.model.friction, dtype=np.float64)[self.arm_idx_v].copy()
 
+    @property
+    def arm_damping_nm_s_rad(self) -> FloatArray:
+        """The arm joints' viscous damping (dof,), from the URDF's ``<dynamics damping>``
+        (Pinocchio's ``model.damping``; MuJoCo simulates it as each joint's ``damping``)."""
+        return np.asarray(self.model.damping, dtype=np.float64)[self.arm_idx_v].copy()
+
     def arm_gravity_nm(self, q_rad: FloatArray, held_q: FloatArray | None = None) -> FloatArray:
         """The arm joints' columns (N, dof) of :meth:`gravity_nm` at arm configurations
         (N, dof), the held joints held, on the arm-only model."""
