@@ -61,6 +61,11 @@ class RecordingFormatError(InputError):
     """A recording file is not readable or does not follow the documented layout."""
 
 
+class NotMcapError(RecordingFormatError):
+    """The input is not an MCAP file at all (another format's magic bytes, or a folder):
+    the CLI names ``labanrec import`` where the file is a log it can import."""
+
+
 class PlanningError(LabanrecError):
     """A motion could not be planned (for instance inverse kinematics failed)."""
 

@@ -409,6 +409,39 @@ def test_imported_file_goes_through_the_stages(
     assert "  movement 1: " in printed and "movement 1 1" not in printed
 
 
+def test_a_stage_given_another_format_names_the_import_that_works(
+    tmp_path: Path, log: dict[str, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """replay, annotate, retime, info given a bag folder, its .db3 or a CSV: exit 2, one
+    line naming the file and the `labanrec import` that turns it into a recording (which
+    then works); a script, not a table, gets no such hint."""
+    bag = write_ros2_bag(tmp_path / "bag", log, StoragePlugin.SQLITE3)
+    (db3,) = bag.glob("*.db3")
+    csv = _csv(tmp_path / "log.csv", [[k * 0.01, *map(float, log["q"][k])] for k in range(50)])
+    script = tmp_path / "make.py"
+    script.write_text("import numpy as np, sys\n")
+    cases = [(["replay", str(bag), "-o", str(tmp_path / "r.mcap")], bag, "is a folder"),
+             (["annotate", str(db3)], db3, "wrong magic bytes"),
+             (["retime", str(csv), "--speed", "0.5"], csv, "wrong magic bytes"),
+             (["info", str(bag)], bag, "is a folder")]  # fmt: skip
+    for args, source, what in cases:
+        capsys.readouterr()
+        assert main(args) == 2, args
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.startswith(f"labanrec: error: {source}: ")
+        assert what in err, err
+        command = err.split("import it first (", 1)[1].removesuffix(")")
+        assert command == f"labanrec import {source} -o {source.name.split('.')[0]}.mcap"
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert before == ["bag", "log.csv", "make.py"], "a refused stage writes nothing"
+    for source in (bag, db3, csv):
+        target = tmp_path / f"{source.name.split('.')[0]}-{source.suffix.strip('.')}.mcap"
+        assert main(["import", str(source), "-o", str(target)]) == 0
+    capsys.readouterr()
+    assert main(["replay", str(script)]) == 2
+    assert capsys.readouterr().err.strip().endswith("not an MCAP file (wrong magic bytes)")
+
+
 # --------------------------------------------------------------------------- bad input
 
 

@@ -26,7 +26,7 @@ import click
 
 from labanrec.cli.arm_options import arm_from_options, robot_options
 from labanrec.cli.progress import progress, steps
-from labanrec.errors import CheckFailed, InputError, LabanrecError
+from labanrec.errors import CheckFailed, InputError, LabanrecError, NotMcapError
 
 if TYPE_CHECKING:
     from labanrec.robot.arm import Arm
@@ -829,6 +829,26 @@ def _terminate_like_interrupt() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
+def _import_hint(exc: NotMcapError) -> str:
+    """For a stage given a log of another format (a bag, a CSV ...): the ``labanrec
+    import`` that turns it into a recording; "" for anything ``import`` cannot read, and
+    for a text file whose name does not say it is a table (a script has commas too)."""
+    from labanrec.io.importers import detect_format
+
+    if exc.path is None:
+        return ""
+    path = Path(exc.path)
+    try:
+        found = detect_format(path)
+    except LabanrecError:
+        return ""
+    text = found in ("csv", "tsv", "json")
+    if found == "mcap" or (text and path.suffix.lower() not in (".csv", ".tsv", ".json", ".txt")):
+        return ""
+    stem = path.name.split(".")[0] or "log"
+    return f"; it reads as {found}: import it first (labanrec import {path} -o {stem}.mcap)"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (callable from tests)."""
     args = list(sys.argv[1:] if argv is None else argv)
@@ -845,7 +865,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except LabanrecError as exc:
         if debug:
             traceback.print_exc()
-        click.echo(f"labanrec: error: {exc}", err=True)
+        hint = _import_hint(exc) if isinstance(exc, NotMcapError) else ""
+        click.echo(f"labanrec: error: {exc}{hint}", err=True)
         return exc.exit_code
     except SystemExit as exc:
         return int(exc.code) if isinstance(exc.code, int) else (0 if exc.code is None else 2)

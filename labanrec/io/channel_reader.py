@@ -45,7 +45,7 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.summary import Summary
 
-from labanrec.errors import RecordingFormatError
+from labanrec.errors import NotMcapError, RecordingFormatError
 from labanrec.io import cdr
 from labanrec.io.cdr import JointStateBatch
 
@@ -83,6 +83,8 @@ READ_ERRORS: tuple[type[BaseException], ...] = (
 
 def read_failure(path: Path, exc: BaseException) -> RecordingFormatError:
     """A one-line RecordingFormatError for an exception raised while reading ``path``."""
+    if isinstance(exc, IsADirectoryError):
+        return NotMcapError("is a folder, not an MCAP file", path=path)
     if isinstance(exc, OSError) and exc.strerror:
         return RecordingFormatError(f"cannot read: {exc.strerror}", path=path)
     lines = str(exc).strip().splitlines()
@@ -429,7 +431,7 @@ def iter_channel(
     try:
         with open(path, "rb") as stream:
             if stream.read(len(MAGIC)) != MAGIC:
-                raise RecordingFormatError("not an MCAP file (wrong magic bytes)", path=path)
+                raise NotMcapError("not an MCAP file (wrong magic bytes)", path=path)
             if summary is None:
                 stream.seek(0)
                 summary = make_reader(stream).get_summary()

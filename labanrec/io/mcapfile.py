@@ -60,7 +60,7 @@ from mcap.summary import Summary
 from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, CompressionType, IndexType, Writer
 from mcap_ros2._dynamic import EncoderFunction, serialize_dynamic
 
-from labanrec.errors import InputError, OutputExistsError, RecordingFormatError
+from labanrec.errors import InputError, NotMcapError, OutputExistsError, RecordingFormatError
 from labanrec.io import bounds, cdr, channel_reader, ros2msg
 from labanrec.io.cdr import JointStateBatch
 from labanrec.io.channel_reader import READ_ERRORS, read_failure
@@ -1353,7 +1353,7 @@ def _with_reader(path: Path | str, action: Callable[[McapReader], T], *,
     try:
         with open(path, "rb") as stream:
             if stream.read(len(MCAP0_MAGIC)) != MCAP0_MAGIC:
-                raise RecordingFormatError("not an MCAP file (wrong magic bytes)", path=path)
+                raise NotMcapError("not an MCAP file (wrong magic bytes)", path=path)
             stream.seek(0)
             if record_size_limit is None:
                 return action(make_reader(stream, validate_crcs=True))

@@ -24,7 +24,7 @@ from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_stream
 
-from labanrec.errors import InputError, RecordingFormatError
+from labanrec.errors import InputError, NotMcapError
 from labanrec.io.channel_reader import MAGIC, chunk_messages
 from labanrec.io.mcapfile import RecordingWriter, check_derived_output
 
@@ -221,7 +221,7 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
 
     Raises:
         InputError: no such file, or ``output`` exists without ``force``.
-        RecordingFormatError: not an MCAP file at all (wrong magic).
+        NotMcapError: not an MCAP file at all (wrong magic).
     """
 
     source, output = Path(source), Path(output)
@@ -229,7 +229,7 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
         raise InputError("no such file", path=source)
     with open(source, "rb") as stream:
         if stream.read(len(MAGIC)) != MAGIC:
-            raise RecordingFormatError("not an MCAP file (wrong magic bytes)", path=source)
+            raise NotMcapError("not an MCAP file (wrong magic bytes)", path=source)
     check_derived_output(source, output, force=force)
     expected = _expected_counts(source)
     report = RecoveryReport(source, output)
