@@ -442,6 +442,67 @@ def test_a_stage_given_another_format_names_the_import_that_works(
     assert capsys.readouterr().err.strip().endswith("not an MCAP file (wrong magic bytes)")
 
 
+def _with_second_topic(kind: str, path: Path, log: dict[str, Any], second: str) -> Path:
+    """A bag with the arm's JointStates on /franka_state_controller/joint_states and a
+    second JointState topic: the gripper's fingers ("gripper", as franka_ros records them)
+    or the arm's joints again ("arm")."""
+    ros1 = kind == "rosbag1"
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    js = store.types["sensor_msgs/msg/JointState"]
+    header, stamp = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
+    arm_names = [f"panda_joint{i}" for i in range(1, 8)]
+    storage = StoragePlugin.SQLITE3 if kind == "sqlite3" else StoragePlugin.MCAP
+    writer = Writer1(path) if ros1 else Writer(path, version=9, storage_plugin=storage)
+    with writer:
+        arm = writer.add_connection("/franka_state_controller/joint_states", js.__msgtype__,
+                                    typestore=store)  # fmt: skip
+        other = writer.add_connection(f"/franka_{second}/joint_states", js.__msgtype__,
+                                      typestore=store)  # fmt: skip
+        for k, (t, q) in enumerate(zip(log["t"], log["q"], strict=True)):
+            ns = 1_600_000_000_000_000_000 + int(round(t * 1e9))
+            extra = {"seq": k} if ros1 else {}
+            head = header(**extra, stamp=stamp(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="")
+            position = np.asarray(q, dtype=np.float64)
+            msg = js(header=head, name=arm_names, position=position, velocity=np.zeros(0),
+                     effort=np.zeros(0))  # fmt: skip
+            writer.write(arm, ns, serialize(msg, js.__msgtype__))
+            if k % 10 == 0:
+                names, values = (
+                    (["panda_finger_joint1", "panda_finger_joint2"], np.array([0.02, 0.02]))
+                    if second == "gripper"
+                    else (arm_names, position)
+                )
+                msg = js(header=head, name=names, position=values, velocity=np.zeros(0),
+                         effort=np.zeros(0))  # fmt: skip
+                writer.write(other, ns + 1000, serialize(msg, js.__msgtype__))
+    return path
+
+
+@pytest.mark.parametrize("kind", ["rosbag1", "sqlite3", "mcap", "bare-mcap"])
+def test_the_arm_topic_is_picked_beside_the_gripper_topic(
+    tmp_path: Path, log: dict[str, Any], kind: str
+) -> None:
+    """Of several JointState topics (no /joint_states), the one whose messages hold the
+    arm's joints is read; two that both do still need --topic."""
+    name = "franka.bag" if kind == "rosbag1" else "franka"
+    bag = _with_second_topic(kind if kind != "bare-mcap" else "mcap", tmp_path / name, log,
+                             "gripper")  # fmt: skip
+    source = next(bag.glob("*.mcap")) if kind == "bare-mcap" else bag
+    (done,) = import_file(source, tmp_path / "take.mcap")
+    read = read_recording(done)
+    assert read.metadata["labanrec.import"]["read_from"] == "/franka_state_controller/joint_states"
+    np.testing.assert_allclose(read.trajectory.q_rad, log["q"], rtol=0, atol=1e-12)
+    both = _with_second_topic(kind if kind != "bare-mcap" else "mcap",
+                              tmp_path / f"both-{name}", log, "arm")  # fmt: skip
+    source = next(both.glob("*.mcap")) if kind == "bare-mcap" else both
+    with pytest.raises(InputError, match="several JointState topics"):
+        import_file(source, tmp_path / "both.mcap")
+    options = ImportOptions(topic="/franka_arm/joint_states")  # the second: every 10th sample
+    (chosen,) = import_file(source, tmp_path / "both.mcap", options)
+    assert len(read_recording(chosen).trajectory.q_rad) == (len(log["q"]) + 9) // 10
+
+
 # --------------------------------------------------------------------------- bad input
 
 

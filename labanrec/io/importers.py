@@ -28,7 +28,7 @@ import json
 import re
 import struct
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -427,7 +427,25 @@ def match_columns(
 # ---------------------------------------------------------------------- bags
 
 
-def _pick_topic(path: Path, topics: Sequence[str], wanted: str | None, all_topics: str) -> str:
+def _carries_arm(names: Sequence[str], options: ImportOptions) -> bool:
+    """Whether JointStates naming ``names`` hold every joint of the arm ``options`` asks
+    for (``--robot``, ``--joints``; else any built-in arm's)."""
+    if options.robot is None and options.joints is None:
+        return infer_arm(names) is not None
+    try:
+        match_arm_joints(names, options.joints, options.robot or infer_arm(names) or default_arm())
+    except InputError:
+        return False
+    return True
+
+
+def _pick_topic(path: Path, topics: Sequence[str], wanted: str | None, all_topics: str,
+                names_of: Callable[[str], Sequence[str]] | None = None,
+                options: ImportOptions | None = None) -> str:  # fmt: skip
+    """The JointState topic to read: ``--topic``, else ``/joint_states``, else the only
+    one, else the only one whose first message names every joint of the arm (a robot's
+    state beside its gripper's, as franka_ros records them; ``names_of`` reads a topic's
+    first message's names)."""
     if wanted is not None:
         if wanted not in topics:
             raise InputError(
@@ -442,6 +460,10 @@ def _pick_topic(path: Path, topics: Sequence[str], wanted: str | None, all_topic
         return "/joint_states"
     if len(topics) == 1:
         return topics[0]
+    if names_of is not None and options is not None:
+        with_arm = [t for t in topics if _carries_arm(names_of(t), options)]
+        if len(with_arm) == 1:
+            return with_arm[0]
     raise InputError(f"several JointState topics ({', '.join(topics)}); choose one with --topic",
                      path=path)  # fmt: skip
 
@@ -596,7 +618,16 @@ def read_bag(path: Path, options: ImportOptions) -> Episode:
         with AnyReader([bag], default_typestore=typestore) as reader:
             all_topics = ", ".join(sorted({c.topic for c in reader.connections}))
             joint_topics = sorted({c.topic for c in reader.connections if c.msgtype == JOINT_STATE})
-            topic = _pick_topic(path, joint_topics, options.topic, all_topics)
+
+            def names_of(topic: str) -> list[str]:
+                """The joint names of the topic's first message."""
+                first = [c for c in reader.connections if c.topic == topic]
+                for _connection, _timestamp, data in reader.messages(connections=first):
+                    msg: Any = reader.deserialize(data, JOINT_STATE)
+                    return [str(n) for n in msg.name]
+                return []
+
+            topic = _pick_topic(path, joint_topics, options.topic, all_topics, names_of, options)
             connections = [c for c in reader.connections if c.topic == topic]
             log_ns: list[int] = []
             parts: list[cdr.JointStateBatch] = []
@@ -646,7 +677,15 @@ def read_mcap(path: Path, options: ImportOptions) -> Episode:
     joint_topics = sorted(
         t for t, n in types.items() if n in (JOINT_STATE, "sensor_msgs/JointState")
     )
-    topic = _pick_topic(path, joint_topics, options.topic, ", ".join(sorted(types)))
+
+    def names_of(topic: str) -> tuple[str, ...]:
+        """The joint names of the topic's first message."""
+        for batch in iter_channel(path, topic, JOINT_STATE):
+            return cdr.decode_joint_states(batch.payloads()[:1]).names
+        return ()
+
+    topic = _pick_topic(path, joint_topics, options.topic, ", ".join(sorted(types)), names_of,
+                        options)  # fmt: skip
     log_ns, parts = _read_mcap_storage([path], topic)
     batch = _concat(path, topic, parts)
     return _joint_episode(path, topic, np.asarray(log_ns, dtype=np.int64), batch, options.joints,
