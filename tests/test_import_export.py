@@ -503,6 +503,34 @@ def test_the_arm_topic_is_picked_beside_the_gripper_topic(
     assert len(read_recording(chosen).trajectory.q_rad) == (len(log["q"]) + 9) // 10
 
 
+def test_the_stages_read_the_arm_topic_of_a_bare_bag_file(
+    tmp_path: Path, log: dict[str, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A bare ros2 bag MCAP without /joint_states: the stages read the channel that holds
+    the arm's joints (not the gripper's), say which in their records, and refuse, naming
+    the channels, where two hold them."""
+    from labanrec.motion.playback import ReplayOptions
+    from labanrec.motion.replay import replay
+
+    folder = _with_second_topic("mcap", tmp_path / "franka", log, "gripper")
+    (bare,) = folder.glob("*.mcap")
+    recording = read_recording(bare)
+    assert recording.topic == "/franka_state_controller/joint_states"
+    np.testing.assert_allclose(recording.trajectory.q_rad, log["q"], rtol=0, atol=1e-12)
+    out = tmp_path / "replayed.mcap"
+    replay(recording, out, ReplayOptions(until_s=1.0))
+    record = mcapfile.read_metadata(out)["labanrec.replay"]
+    assert record["source_topic"] == "/franka_state_controller/joint_states"
+    assert main(["annotate", str(bare), "--no-write"]) == 0
+    both = _with_second_topic("mcap", tmp_path / "both", log, "arm")
+    (two,) = both.glob("*.mcap")
+    capsys.readouterr()
+    assert main(["annotate", str(two), "--no-write"]) == 2
+    err = capsys.readouterr().err
+    assert "no channel '/joint_states'; JointState channels: /franka_arm/joint_states, " in err
+    assert read_recording(two, topic="/franka_arm/joint_states").topic == "/franka_arm/joint_states"
+
+
 # --------------------------------------------------------------------------- bad input
 
 

@@ -47,7 +47,14 @@ from labanrec.io.channel_reader import MAGIC as MCAP_MAGIC
 from labanrec.io.channel_reader import iter_channel
 from labanrec.io.mcapfile import RecordingWriter
 from labanrec.io.recording import sha256_of
-from labanrec.io.trajectory import GAP_FACTOR, MIN_RATE_HZ, default_arm, infer_arm, match_arm_joints
+from labanrec.io.trajectory import (
+    GAP_FACTOR,
+    MIN_RATE_HZ,
+    carries_arm_joints,
+    default_arm,
+    infer_arm,
+    match_arm_joints,
+)
 from labanrec.robot.arm import Arm
 from labanrec.version import __version__
 
@@ -427,18 +434,6 @@ def match_columns(
 # ---------------------------------------------------------------------- bags
 
 
-def _carries_arm(names: Sequence[str], options: ImportOptions) -> bool:
-    """Whether JointStates naming ``names`` hold every joint of the arm ``options`` asks
-    for (``--robot``, ``--joints``; else any built-in arm's)."""
-    if options.robot is None and options.joints is None:
-        return infer_arm(names) is not None
-    try:
-        match_arm_joints(names, options.joints, options.robot or infer_arm(names) or default_arm())
-    except InputError:
-        return False
-    return True
-
-
 def _pick_topic(path: Path, topics: Sequence[str], wanted: str | None, all_topics: str,
                 names_of: Callable[[str], Sequence[str]] | None = None,
                 options: ImportOptions | None = None) -> str:  # fmt: skip
@@ -461,7 +456,9 @@ def _pick_topic(path: Path, topics: Sequence[str], wanted: str | None, all_topic
     if len(topics) == 1:
         return topics[0]
     if names_of is not None and options is not None:
-        with_arm = [t for t in topics if _carries_arm(names_of(t), options)]
+        with_arm = [
+            t for t in topics if carries_arm_joints(names_of(t), options.joints, options.robot)
+        ]
         if len(with_arm) == 1:
             return with_arm[0]
     raise InputError(f"several JointState topics ({', '.join(topics)}); choose one with --topic",

@@ -25,7 +25,13 @@ from mcap.summary import Summary
 from labanrec.errors import InputError
 from labanrec.io import cdr, mcapfile
 from labanrec.io.channel_reader import iter_joint_states, read_channel
-from labanrec.io.trajectory import JointTrajectory, default_arm, infer_arm, load_trajectory
+from labanrec.io.trajectory import (
+    JointTrajectory,
+    carries_arm_joints,
+    default_arm,
+    infer_arm,
+    load_trajectory,
+)
 from labanrec.robot.arm import Arm
 from labanrec.robot.arms import arm_for_description
 
@@ -172,12 +178,46 @@ def _arm_by_names(path: Path, topic: str, channels: Mapping[str, str] | None) ->
     return None
 
 
+DEFAULT_JOINT_TOPIC = "/joint_states"
+"""The JointState topic the stages read unless ``--topic`` names another."""
+
+
+def joint_topic(
+    path: Path,
+    topic: str,
+    channels: Mapping[str, str],
+    *,
+    joints: Sequence[str] | None = None,
+    arm: Arm | None = None,
+    summary: Summary | None = None,
+) -> str:
+    """The JointState topic to read: ``topic``, except that where the default
+    (:data:`DEFAULT_JOINT_TOPIC`) is absent, the file's only JointState channel, else the
+    only one whose first message names every joint of the arm (a bare ``ros2 bag`` file
+    with the arm's state beside its gripper's: the choice ``labanrec import`` makes).
+    Anything else is left to the read, which names the file's JointState channels
+    (``summary``: the file's, when read already)."""
+    if topic in channels or topic != DEFAULT_JOINT_TOPIC:
+        return topic
+    candidates = sorted(t for t, kind in channels.items()
+                        if kind in (cdr.TYPE_NAME, "sensor_msgs/JointState"))  # fmt: skip
+    if len(candidates) == 1:
+        return candidates[0]
+    with_arm = []
+    for candidate in candidates:
+        for _log_times, batch in iter_joint_states(path, candidate, summary=summary):
+            if carries_arm_joints(batch.names, joints, arm):
+                with_arm.append(candidate)
+            break
+    return with_arm[0] if len(with_arm) == 1 else topic
+
+
 def resolve_arm(
     path: Path,
     description: str | None,
     arm: Arm | None,
     *,
-    topic: str = "/joint_states",
+    topic: str = DEFAULT_JOINT_TOPIC,
     channels: Mapping[str, str] | None = None,
 ) -> Arm | None:
     """The arm of a recording: ``arm`` when given (``--robot``), else the arm its
@@ -220,7 +260,9 @@ def _channels_in(found: Summary) -> dict[str, str]:
     }
 
 
-def arm_of_file(path: str | Path, *, topic: str = "/joint_states", arm: Arm | None = None) -> Arm:
+def arm_of_file(
+    path: str | Path, *, topic: str = DEFAULT_JOINT_TOPIC, arm: Arm | None = None
+) -> Arm:
     """The arm a recording's joints belong to, without reading its samples: ``arm`` when
     given, else its /robot_description's, else the built-in arm its joint names match,
     else the default (as :func:`read_recording` decides).
@@ -232,6 +274,7 @@ def arm_of_file(path: str | Path, *, topic: str = "/joint_states", arm: Arm | No
     path = Path(path)
     found = _summary_of(path)
     channels = _channels_in(found)
+    topic = joint_topic(path, topic, channels, arm=arm, summary=found)
     description = robot_description_of(path, channels, summary=found)
     resolved = resolve_arm(path, description, arm, topic=topic, channels=channels)
     return resolved or _arm_by_names(path, topic, channels) or default_arm()
@@ -240,7 +283,7 @@ def arm_of_file(path: str | Path, *, topic: str = "/joint_states", arm: Arm | No
 def read_recording(
     path: str | Path,
     *,
-    topic: str = "/joint_states",
+    topic: str = DEFAULT_JOINT_TOPIC,
     joints: Sequence[str] | None = None,
     arm: Arm | None = None,
 ) -> Recording:
@@ -255,6 +298,7 @@ def read_recording(
     path = Path(path)
     found = _summary_of(path)
     channels = _channels_in(found)
+    topic = joint_topic(path, topic, channels, joints=joints, arm=arm, summary=found)
     description = robot_description_of(path, channels, summary=found)
     chosen = resolve_arm(path, description, arm, topic=topic, channels=channels)
     trajectory = load_trajectory(path, topic=topic, joints=joints, arm=chosen, summary=found)

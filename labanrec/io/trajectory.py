@@ -216,6 +216,18 @@ def match_arm_joints(
     return list(matched.values()), held_idx
 
 
+def carries_arm_joints(
+    names: Sequence[str], mapping: Sequence[str] | None = None, arm: Arm | None = None
+) -> bool:
+    """Whether JointStates naming ``names`` hold every joint of the arm, as
+    :func:`match_arm_joints` matches them (a robot's state, not its gripper's)."""
+    try:
+        match_arm_joints(names, mapping, arm)
+    except InputError:
+        return False
+    return True
+
+
 def _check_samples(
     time_s: FloatArray, q: FloatArray, source: str
 ) -> tuple[tuple[float, float], ...]:

@@ -71,6 +71,7 @@ def replay_metadata(
         "labanrec_version": __version__,
         "source": source.path.name,
         "source_sha256": source.sha256,
+        "source_topic": source.topic,
         "options": options.as_dict(),
         "arm": arm_record(arm),
         "controller": {

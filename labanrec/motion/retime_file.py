@@ -84,6 +84,7 @@ def retime_metadata(
         "labanrec_version": __version__,
         "source": source.path.name,
         "source_sha256": source.sha256,
+        "source_topic": source.topic,
         "request": request.as_dict(),
         "arm": {
             "name": source.arm.name,
