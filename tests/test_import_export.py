@@ -522,6 +522,11 @@ def test_the_stages_read_the_arm_topic_of_a_bare_bag_file(
     record = mcapfile.read_metadata(out)["labanrec.replay"]
     assert record["source_topic"] == "/franka_state_controller/joint_states"
     assert main(["annotate", str(bare), "--no-write"]) == 0
+    capsys.readouterr()
+    assert main(["info", str(bare)]) == 0
+    printed = capsys.readouterr().out
+    assert "Joint ranges (/franka_state_controller/joint_states):" in printed
+    assert "|v|max (none)" in printed  # the messages carry no velocities
     both = _with_second_topic("mcap", tmp_path / "both", log, "arm")
     (two,) = both.glob("*.mcap")
     capsys.readouterr()

@@ -9,7 +9,7 @@ import numpy as np
 
 from labanrec.errors import RecordingFormatError
 from labanrec.io import mcapfile
-from labanrec.io.recording import resolve_arm, robot_description_of
+from labanrec.io.recording import joint_topic, resolve_arm, robot_description_of
 from labanrec.io.trajectory import infer_arm
 from labanrec.robot.arm import Arm
 
@@ -32,7 +32,8 @@ class JointRange:
     name: str
     min: float
     max: float
-    max_abs_velocity: float
+    max_abs_velocity: float | None
+    """None where the messages carry no velocities."""
 
 
 @dataclass(frozen=True)
@@ -46,11 +47,13 @@ class RecordingInfo:
         end_s: Last log time.
         message_count: Messages in all channels.
         channels: Per-channel summary.
-        joints: Per-joint ranges from /joint_states (empty if absent).
+        joints: Per-joint ranges from ``joints_topic`` (empty if absent).
         expression: The expression name and settings from ``labanrec.session`` (or None).
         metadata_names: Names of the metadata records.
         arm: The arm of the joints (``--robot``, else the file's /robot_description, else
             the built-in arm the joint names match), or None.
+        joints_topic: The JointState topic of ``joints`` (``--topic``, else as
+            :func:`~labanrec.io.recording.joint_topic` picks it).
     """
 
     path: Path
@@ -63,6 +66,7 @@ class RecordingInfo:
     expression: dict[str, object] | None
     metadata_names: tuple[str, ...]
     arm: Arm | None = None
+    joints_topic: str = "/joint_states"
 
     @property
     def duration_s(self) -> float:
@@ -102,6 +106,7 @@ def recording_info(
         )
     joints: list[JointRange] = []
     types = {c.topic: c.type_name for c in channels}
+    topic = joint_topic(path, topic, types, arm=arm, summary=found)
     arm = resolve_arm(path, robot_description_of(path, types), arm, topic=topic, channels=types)
     if any(c.topic == topic for c in channels):
         _, batch = mcapfile.read_joint_states(path, topic)
@@ -117,7 +122,7 @@ def recording_info(
                         max=float(np.max(column)),
                         max_abs_velocity=float(np.max(np.abs(vel[:, j])))
                         if vel is not None
-                        else 0.0,
+                        else None,
                     )
                 )
     metadata = mcapfile.read_metadata(path)
@@ -134,6 +139,7 @@ def recording_info(
         expression=expression if isinstance(expression, dict) else None,
         metadata_names=tuple(metadata),
         arm=arm,
+        joints_topic=topic,
     )
 
 
@@ -173,12 +179,10 @@ def format_info(info: RecordingInfo) -> str:
                                                arm.limits.q_max_rad.tolist(), strict=True),
                           strict=True))  # fmt: skip
     if info.joints:
-        lines.append("Joint ranges (/joint_states):")
+        lines.append(f"Joint ranges ({info.joints_topic}):")
         for j in info.joints:
             lim = limits.get(j.name)
             lim_text = f"  limits [{lim[0]:+.4f}, {lim[1]:+.4f}]" if lim else ""
-            lines.append(
-                f"  {j.name:<20} [{j.min:+.4f}, {j.max:+.4f}]  |v|max {j.max_abs_velocity:.3f}"
-                + lim_text
-            )
+            speed = "(none)" if j.max_abs_velocity is None else f"{j.max_abs_velocity:.3f}"
+            lines.append(f"  {j.name:<20} [{j.min:+.4f}, {j.max:+.4f}]  |v|max {speed}" + lim_text)
     return "\n".join(lines)
