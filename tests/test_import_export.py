@@ -468,8 +468,9 @@ def _with_second_topic(kind: str, path: Path, log: dict[str, Any], second: str) 
                      effort=np.zeros(0))  # fmt: skip
             writer.write(arm, ns, serialize(msg, js.__msgtype__))
             if k % 10 == 0:
+                opening = 0.01 + 0.002 * t  # the gripper opening as it goes: 1 cm + 2 mm/s
                 names, values = (
-                    (["panda_finger_joint1", "panda_finger_joint2"], np.array([0.02, 0.02]))
+                    (["panda_finger_joint1", "panda_finger_joint2"], np.array([opening] * 2))
                     if second == "gripper"
                     else (arm_names, position)
                 )
@@ -484,15 +485,23 @@ def test_the_arm_topic_is_picked_beside_the_gripper_topic(
     tmp_path: Path, log: dict[str, Any], kind: str
 ) -> None:
     """Of several JointState topics (no /joint_states), the one whose messages hold the
-    arm's joints is read; two that both do still need --topic."""
+    arm's joints is read, its fingers from the gripper's topic (every 10th sample, linearly
+    interpolated, held beyond its last); two topics that both hold the arm need --topic."""
     name = "franka.bag" if kind == "rosbag1" else "franka"
     bag = _with_second_topic(kind if kind != "bare-mcap" else "mcap", tmp_path / name, log,
                              "gripper")  # fmt: skip
     source = next(bag.glob("*.mcap")) if kind == "bare-mcap" else bag
     (done,) = import_file(source, tmp_path / "take.mcap")
     read = read_recording(done)
-    assert read.metadata["labanrec.import"]["read_from"] == "/franka_state_controller/joint_states"
+    record = read.metadata["labanrec.import"]
+    assert record["read_from"] == "/franka_state_controller/joint_states"
+    assert record["fingers_read_from"] == "/franka_gripper/joint_states"
+    assert "finger_position" not in record["derived"]
     np.testing.assert_allclose(read.trajectory.q_rad, log["q"], rtol=0, atol=1e-12)
+    last = log["t"][(len(log["t"]) - 1) // 10 * 10]  # the gripper's last message
+    expected = 0.01 + 0.002 * np.minimum(log["t"], last)
+    for finger in read.trajectory.finger_m.T:
+        np.testing.assert_allclose(finger, expected, rtol=0, atol=1e-9)
     both = _with_second_topic(kind if kind != "bare-mcap" else "mcap",
                               tmp_path / f"both-{name}", log, "arm")  # fmt: skip
     source = next(both.glob("*.mcap")) if kind == "bare-mcap" else both

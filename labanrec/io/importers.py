@@ -52,6 +52,7 @@ from labanrec.io.trajectory import (
     MIN_RATE_HZ,
     carries_arm_joints,
     default_arm,
+    held_joint_columns,
     infer_arm,
     match_arm_joints,
 )
@@ -133,6 +134,8 @@ class Episode:
         time_source: Where the times came from (a column, header stamps, a rate).
         t0_ns: The first sample's absolute time when the source has one, else None.
         arm: The arm.
+        finger_from: The topic the held joints were read from when not ``where`` (a
+            gripper's own JointStates, interpolated to the arm's times), else None.
     """
 
     name: str
@@ -145,6 +148,7 @@ class Episode:
     time_source: str
     t0_ns: int | None = None
     arm: Arm = field(default_factory=default_arm, repr=False)
+    finger_from: str | None = None
 
     @property
     def duration_s(self) -> float:
@@ -240,6 +244,7 @@ def _checked(
     time_source: str,
     t0_ns: int | None = None,
     name: str = "",
+    finger_from: str | None = None,
 ) -> Episode:
     """An :class:`Episode` of ``robot`` once the samples are checked (one-line errors naming
     the file)."""
@@ -304,6 +309,7 @@ def _checked(
         time_source=time_source,
         t0_ns=t0_ns,
         arm=robot,
+        finger_from=finger_from if finger is not None else None,
     )
 
 
@@ -465,6 +471,52 @@ def _pick_topic(path: Path, topics: Sequence[str], wanted: str | None, all_topic
                      path=path)  # fmt: skip
 
 
+@dataclass(frozen=True)
+class _HeldStream:
+    """The held joints (the Panda's fingers) on a topic of their own: its name, log times,
+    messages and the columns of the held joints in them."""
+
+    topic: str
+    log_ns: npt.NDArray[np.int64]
+    batch: cdr.JointStateBatch
+    columns: list[int]
+
+
+def _stream_times(batch: cdr.JointStateBatch, log_ns: npt.NDArray[np.int64]
+                  ) -> tuple[npt.NDArray[np.int64], str]:  # fmt: skip
+    """A topic's times: its header stamps where they are set and increase, else log times."""
+    stamps = batch.stamps_ns
+    if len(stamps) and np.all(stamps > 0) and np.all(np.diff(stamps) > 0):
+        return stamps, "header.stamp"
+    return log_ns, "log time"
+
+
+def _held_elsewhere(
+    path: Path,
+    batch: cdr.JointStateBatch,
+    topic: str,
+    topics: Sequence[str],
+    names_of: Callable[[str], Sequence[str]],
+    read_topic: Callable[[str], tuple[list[int], list[cdr.JointStateBatch]]],
+    options: ImportOptions,
+) -> _HeldStream | None:
+    """The held joints from the one other JointState topic that names them all (franka_ros's
+    ``/franka_gripper/joint_states``), when ``topic``'s messages do not; else None."""
+    robot = options.robot or infer_arm(batch.names) or default_arm()
+    if not robot.held_joint_names or held_joint_columns(batch.names, robot) is not None:
+        return None
+    found = [t for t in topics if t != topic
+             and held_joint_columns(names_of(t), robot) is not None]  # fmt: skip
+    if len(found) != 1:
+        return None
+    log_ns, parts = read_topic(found[0])
+    held = _concat(path, found[0], parts)
+    columns = held_joint_columns(held.names, robot)
+    if columns is None or held.position.shape[1] == 0 or len(held.position) < 2:
+        return None
+    return _HeldStream(found[0], np.asarray(log_ns, dtype=np.int64), held, columns)
+
+
 def _joint_episode(
     path: Path,
     topic: str,
@@ -472,9 +524,12 @@ def _joint_episode(
     batch: cdr.JointStateBatch,
     joints: Sequence[str] | None,
     robot: Arm | None,
+    held: _HeldStream | None = None,
 ) -> Episode:
     """An episode from decoded JointState messages (header stamps, else log times) of
-    ``robot`` (None: the built-in arm the names match, else the default arm)."""
+    ``robot`` (None: the built-in arm the names match, else the default arm); the held
+    joints from ``held`` (interpolated to the arm's times, held at the first and last
+    value beyond its own) where the arm's messages do not carry them."""
     robot = robot or infer_arm(batch.names) or default_arm()
     try:
         arm, fingers = match_arm_joints(batch.names, joints, robot)
@@ -482,17 +537,25 @@ def _joint_episode(
         raise InputError(f"{topic}: missing joints: {exc.message}", path=path) from None
     if batch.position.shape[1] == 0:
         raise InputError(f"{topic}: messages have no positions", path=path)
-    stamps = batch.stamps_ns
-    if len(stamps) and np.all(stamps > 0) and np.all(np.diff(stamps) > 0):
-        t_ns, source = stamps, "header.stamp"
-    else:
-        t_ns, source = log_ns, "log time"
+    t_ns, source = _stream_times(batch, log_ns)
     t0 = int(t_ns[0]) if len(t_ns) else 0
     velocity = batch.velocity[:, arm] if batch.velocity.shape[1] else None
     finger = batch.position[:, fingers] if fingers else None
+    finger_from = None
+    if finger is None and held is not None:
+        held_ns, _ = _stream_times(held.batch, held.log_ns)
+        if source == "log time":
+            held_ns = held.log_ns
+        order = np.argsort(held_ns, kind="stable")
+        at = (t_ns - t0) / 1e9
+        held_at = (held_ns[order] - t0) / 1e9
+        finger = np.stack([np.interp(at, held_at, held.batch.position[order, c])
+                           for c in held.columns], axis=1)  # fmt: skip
+        finger_from = held.topic
     return _checked(
         path, topic, (t_ns - t0) / 1e9, batch.position[:, arm], velocity, finger, robot=robot,
         names=[batch.names[i] for i in arm], time_source=source, t0_ns=t0,
+        finger_from=finger_from,
     )  # fmt: skip
 
 
@@ -624,34 +687,40 @@ def read_bag(path: Path, options: ImportOptions) -> Episode:
                     return [str(n) for n in msg.name]
                 return []
 
-            topic = _pick_topic(path, joint_topics, options.topic, all_topics, names_of, options)
-            connections = [c for c in reader.connections if c.topic == topic]
-            log_ns: list[int] = []
-            parts: list[cdr.JointStateBatch] = []
-            pending: list[tuple[int, bytes]] = []
+            def read_topic(topic: str) -> tuple[list[int], list[cdr.JointStateBatch]]:
+                """Every message of ``topic``: log times and decoded batches."""
+                fast = _mcap_storage(reader)
+                if fast is not None:
+                    try:
+                        return _read_mcap_storage(fast, topic)
+                    except RecordingFormatError:  # not what the batch reader reads: rosbags'
+                        pass
+                connections = [c for c in reader.connections if c.topic == topic]
+                log_ns: list[int] = []
+                parts: list[cdr.JointStateBatch] = []
+                pending: list[tuple[int, bytes]] = []
 
-            def flush() -> None:
-                if not pending:
-                    return
-                if reader.is2:
-                    parts.append(cdr.decode_joint_states([d for _t, d in pending]))
-                else:
-                    parts.append(_ros1_batch(reader, pending, JOINT_STATE))
-                pending.clear()
+                def flush() -> None:
+                    if not pending:
+                        return
+                    if reader.is2:
+                        parts.append(cdr.decode_joint_states([d for _t, d in pending]))
+                    else:
+                        parts.append(_ros1_batch(reader, pending, JOINT_STATE))
+                    pending.clear()
 
-            fast = _mcap_storage(reader)
-            if fast is not None:
-                try:
-                    log_ns, parts = _read_mcap_storage(fast, topic)
-                except RecordingFormatError:  # not what the batch reader reads: rosbags' reader
-                    fast, log_ns, parts = None, [], []
-            if fast is None:
                 for _connection, timestamp, data in reader.messages(connections=connections):
                     log_ns.append(timestamp)
                     pending.append((timestamp, data))
                     if len(pending) >= BLOCK:
                         flush()
                 flush()
+                return log_ns, parts
+
+            topic = _pick_topic(path, joint_topics, options.topic, all_topics, names_of, options)
+            log_ns, parts = read_topic(topic)
+            batch = _concat(path, topic, parts)
+            held = _held_elsewhere(path, batch, topic, joint_topics, names_of, read_topic, options)
     except InputError:
         raise
     except RecordingFormatError as exc:
@@ -659,9 +728,8 @@ def read_bag(path: Path, options: ImportOptions) -> Episode:
     except _BAG_ERRORS as exc:
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(f"cannot read the bag: {detail}", path=path) from None
-    batch = _concat(path, topic, parts)
     return _joint_episode(path, topic, np.asarray(log_ns, dtype=np.int64), batch, options.joints,
-                          options.robot)  # fmt: skip
+                          options.robot, held)  # fmt: skip
 
 
 def read_mcap(path: Path, options: ImportOptions) -> Episode:
@@ -681,12 +749,16 @@ def read_mcap(path: Path, options: ImportOptions) -> Episode:
             return cdr.decode_joint_states(batch.payloads()[:1]).names
         return ()
 
+    def read_topic(topic: str) -> tuple[list[int], list[cdr.JointStateBatch]]:
+        return _read_mcap_storage([path], topic)
+
     topic = _pick_topic(path, joint_topics, options.topic, ", ".join(sorted(types)), names_of,
                         options)  # fmt: skip
-    log_ns, parts = _read_mcap_storage([path], topic)
+    log_ns, parts = read_topic(topic)
     batch = _concat(path, topic, parts)
+    held = _held_elsewhere(path, batch, topic, joint_topics, names_of, read_topic, options)
     return _joint_episode(path, topic, np.asarray(log_ns, dtype=np.int64), batch, options.joints,
-                          options.robot)  # fmt: skip
+                          options.robot, held)  # fmt: skip
 
 
 # ---------------------------------------------------------------------- tables
@@ -1112,6 +1184,7 @@ def import_metadata(source: ImportedSource, episode: Episode, sha256: str,
         "options": source.options.as_dict(),
         "episode": episode.name or None,
         "read_from": episode.where or None,
+        "fingers_read_from": episode.finger_from,
         "source_joint_names": list(episode.source_joint_names),
         "joint_names": list(episode.arm.message_joint_names),
         "time_source": episode.time_source,

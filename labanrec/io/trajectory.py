@@ -216,6 +216,16 @@ def match_arm_joints(
     return list(matched.values()), held_idx
 
 
+def held_joint_columns(names: Sequence[str], arm: Arm) -> list[int] | None:
+    """Indices of the arm's held joints (the Panda's fingers) among ``names``, exactly or
+    with one common prefix, in the arm's order; None when some are missing (and for an arm
+    with no held joints)."""
+    if not arm.held_joint_names:
+        return None
+    found = _prefixed(names, arm.held_joint_names)
+    return None if found is None else list(found.values())
+
+
 def carries_arm_joints(
     names: Sequence[str], mapping: Sequence[str] | None = None, arm: Arm | None = None
 ) -> bool:
