@@ -444,8 +444,9 @@ def test_a_stage_given_another_format_names_the_import_that_works(
 
 def _with_second_topic(kind: str, path: Path, log: dict[str, Any], second: str) -> Path:
     """A bag with the arm's JointStates on /franka_state_controller/joint_states and a
-    second JointState topic: the gripper's fingers ("gripper", as franka_ros records them)
-    or the arm's joints again ("arm")."""
+    second JointState topic: the gripper's fingers ("gripper", as franka_ros records them;
+    "renaming-gripper": their names change order between messages) or the arm's joints
+    again ("arm")."""
     ros1 = kind == "rosbag1"
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     js = store.types["sensor_msgs/msg/JointState"]
@@ -457,7 +458,8 @@ def _with_second_topic(kind: str, path: Path, log: dict[str, Any], second: str) 
     with writer:
         arm = writer.add_connection("/franka_state_controller/joint_states", js.__msgtype__,
                                     typestore=store)  # fmt: skip
-        other = writer.add_connection(f"/franka_{second}/joint_states", js.__msgtype__,
+        topic = "gripper" if second.endswith("gripper") else second
+        other = writer.add_connection(f"/franka_{topic}/joint_states", js.__msgtype__,
                                       typestore=store)  # fmt: skip
         for k, (t, q) in enumerate(zip(log["t"], log["q"], strict=True)):
             ns = 1_600_000_000_000_000_000 + int(round(t * 1e9))
@@ -469,9 +471,12 @@ def _with_second_topic(kind: str, path: Path, log: dict[str, Any], second: str) 
             writer.write(arm, ns, serialize(msg, js.__msgtype__))
             if k % 10 == 0:
                 opening = 0.01 + 0.002 * t  # the gripper opening as it goes: 1 cm + 2 mm/s
+                fingers = ["panda_finger_joint1", "panda_finger_joint2"]
+                if second == "renaming-gripper" and k % 20:  # its names change order
+                    fingers = fingers[::-1]
                 names, values = (
-                    (["panda_finger_joint1", "panda_finger_joint2"], np.array([opening] * 2))
-                    if second == "gripper"
+                    (fingers, np.array([opening] * 2))
+                    if second.endswith("gripper")
                     else (arm_names, position)
                 )
                 msg = js(header=head, name=names, position=values, velocity=np.zeros(0),
@@ -507,6 +512,13 @@ def test_the_arm_topic_is_picked_beside_the_gripper_topic(
     source = next(both.glob("*.mcap")) if kind == "bare-mcap" else both
     with pytest.raises(InputError, match="several JointState topics"):
         import_file(source, tmp_path / "both.mcap")
+    broken = _with_second_topic(kind if kind != "bare-mcap" else "mcap",
+                                tmp_path / f"broken-{name}", log, "renaming-gripper")  # fmt: skip
+    source = next(broken.glob("*.mcap")) if kind == "bare-mcap" else broken
+    (held_open,) = import_file(source, tmp_path / "held-open.mcap")  # the arm's log stands
+    record = read_recording(held_open).metadata["labanrec.import"]
+    assert record["fingers_read_from"] is None and "finger_position" in record["derived"]
+    source = next(both.glob("*.mcap")) if kind == "bare-mcap" else both
     options = ImportOptions(topic="/franka_arm/joint_states")  # the second: every 10th sample
     (chosen,) = import_file(source, tmp_path / "both.mcap", options)
     assert len(read_recording(chosen).trajectory.q_rad) == (len(log["q"]) + 9) // 10

@@ -501,7 +501,9 @@ def _held_elsewhere(
     options: ImportOptions,
 ) -> _HeldStream | None:
     """The held joints from the one other JointState topic that names them all (franka_ros's
-    ``/franka_gripper/joint_states``), when ``topic``'s messages do not; else None."""
+    ``/franka_gripper/joint_states``), when ``topic``'s messages do not; else None (also
+    for a gripper topic that cannot be read whole: the import record then says the
+    fingers were held open)."""
     robot = options.robot or infer_arm(batch.names) or default_arm()
     if not robot.held_joint_names or held_joint_columns(batch.names, robot) is not None:
         return None
@@ -509,8 +511,11 @@ def _held_elsewhere(
              and held_joint_columns(names_of(t), robot) is not None]  # fmt: skip
     if len(found) != 1:
         return None
-    log_ns, parts = read_topic(found[0])
-    held = _concat(path, found[0], parts)
+    try:
+        log_ns, parts = read_topic(found[0])
+        held = _concat(path, found[0], parts)
+    except (InputError, RecordingFormatError):  # the arm's log stands: fingers held open
+        return None
     columns = held_joint_columns(held.names, robot)
     if columns is None or held.position.shape[1] == 0 or len(held.position) < 2:
         return None
