@@ -557,6 +557,37 @@ def test_the_stages_read_the_arm_topic_of_a_bare_bag_file(
     assert read_recording(two, topic="/franka_arm/joint_states").topic == "/franka_arm/joint_states"
 
 
+def test_a_retimed_import_is_checked_against_the_effort_its_retiming_asked_for(
+    tmp_path: Path, log: dict[str, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An imported log has no expression; retimed, annotate checks the Time or Flow the
+    retiming asked for (exit 0 when it reads so, 1 when not), and nothing for a --speed."""
+    from dataclasses import replace
+
+    from labanrec.laban.annotate import annotate
+    from labanrec.laban.thresholds import DEFAULT_THRESHOLDS
+
+    bag = write_ros2_bag(tmp_path / "bag", log, StoragePlugin.MCAP)
+    imported = tmp_path / "robot.mcap"
+    assert main(["import", str(bag), "-o", str(imported)]) == 0
+    assert annotate(imported).expected is None
+    sudden = tmp_path / "sudden.mcap"
+    assert main(["retime", str(imported), "--time", "sudden", "-o", str(sudden)]) == 0
+    capsys.readouterr()
+    assert main(["annotate", str(sudden), "--no-write"]) == 0
+    assert "check the retiming (time sudden): ok (time as asked)" in capsys.readouterr().out
+    annotation = annotate(sudden)
+    assert annotation.passed and annotation.checked_features == ("time",)
+    assert annotation.labels["time"].margin > 0
+    slower = replace(DEFAULT_THRESHOLDS, sudden_mean_speed_m_s=5.0)  # no pace reads Sudden
+    missed = annotate(sudden, thresholds=slower)
+    assert missed.passed is False and [v.feature for v in missed.violations] == ["time"]
+    assert missed.labels["time"].margin < 0
+    paced = tmp_path / "paced.mcap"
+    assert main(["retime", str(imported), "--speed", "0.8", "-o", str(paced)]) == 0
+    assert annotate(paced).expected is None
+
+
 # --------------------------------------------------------------------------- bad input
 
 

@@ -186,7 +186,9 @@ class Annotation:
         form_shares: Share of the samples showing each Shape Form.
         summary: Recording-level descriptors.
         thresholds: The thresholds used.
-        expected: The expression the recording was meant to show (or None).
+        expected: The expression the recording was meant to show (or None); for a
+            recording without one that was retimed, the retiming's asked Effort
+            ("the retiming (time sudden)").
         violations: Labels that differ from ``expected``.
         best_matches: The expression(s) of the six that fit best, and how many labels match.
         window_s: The part of the source measured (start, end; seconds from its first
@@ -196,6 +198,8 @@ class Annotation:
             in order) or "stops".
         notes: What the reader should know about what was measured (a window, waypoints
             the path does not visit).
+        checked_features: The features ``expected`` sets (all of :data:`FEATURES` for an
+            expression; a retiming's Time or Flow alone).
     """
 
     source: str
@@ -212,6 +216,7 @@ class Annotation:
     window_s: tuple[float, float] | None = None
     segmented_by: str = "stops"
     notes: tuple[str, ...] = ()
+    checked_features: tuple[str, ...] = ()
 
     @property
     def passed(self) -> bool | None:
@@ -723,6 +728,12 @@ def annotate_trajectory(
         expression = read.expression
     if expression is not None:
         annotation = checked(annotation, expression)
+    elif recording is not None and recording.retimed_effort:
+        # No expression (an imported log), but a retiming asked for a Time or a Flow.
+        asked = {k: v for k, v in recording.retimed_effort.items() if k in annotation.labels}
+        if asked:
+            what = ", ".join(f"{k} {v}" for k, v in asked.items())
+            annotation = checked_against(annotation, asked, f"the retiming ({what})")
     return AnnotatedTrajectory(annotation, trajectory, whole, recording)
 
 
@@ -751,8 +762,13 @@ def expected_labels(expression: Expression) -> dict[str, str]:
 def check(annotation: Annotation, expression: Expression) -> tuple[Violation, ...]:
     """Every label that differs from what ``expression`` asks for, with its (negative)
     margin against the expected value."""
+    return _violations(annotation, expected_labels(expression))
+
+
+def _violations(annotation: Annotation, expected: Mapping[str, str]) -> tuple[Violation, ...]:
+    """Every label of ``expected``'s features that differs from its value there."""
     out = []
-    for feature, wanted in expected_labels(expression).items():
+    for feature, wanted in expected.items():
         label = annotation.labels[feature]
         if label.value != wanted:
             margin = label.against_value(wanted).margin
@@ -765,13 +781,22 @@ def check(annotation: Annotation, expression: Expression) -> tuple[Violation, ..
 def checked(annotation: Annotation, expression: Expression) -> Annotation:
     """The annotation checked against ``expression``: its violations, and every label's
     margin measured against the expected value (negative where it misses)."""
-    wanted = expected_labels(expression)
-    labels = {k: v.against_value(wanted[k]) for k, v in annotation.labels.items()}
+    return checked_against(annotation, expected_labels(expression), expression.name)
+
+
+def checked_against(annotation: Annotation, expected: Mapping[str, str], name: str
+                    ) -> Annotation:  # fmt: skip
+    """The annotation checked against the label values ``expected`` (feature -> value;
+    some features or all) under the name ``name``: the violations, and the margin of each
+    of those features' labels measured against its expected value."""
+    labels = {k: v.against_value(expected[k]) if k in expected else v
+              for k, v in annotation.labels.items()}  # fmt: skip
     return replace(
         annotation,
         labels=labels,
-        expected=expression.name,
-        violations=check(annotation, expression),
+        expected=name,
+        violations=_violations(annotation, expected),
+        checked_features=tuple(expected),
     )
 
 
@@ -843,6 +868,8 @@ def format_annotation(annotation: Annotation) -> str:
         if a.violations:
             lines.append(f"check {a.expected}: FAILED")
             lines.extend(f"  - {v}" for v in a.violations)
-        else:
+        elif len(a.checked_features) in (0, len(FEATURES)):
             lines.append(f"check {a.expected}: ok (all {len(FEATURES)} labels match)")
+        else:
+            lines.append(f"check {a.expected}: ok ({', '.join(a.checked_features)} as asked)")
     return "\n".join(lines)
