@@ -423,7 +423,8 @@ def test_a_stage_given_another_format_names_the_import_that_works(
     cases = [(["replay", str(bag), "-o", str(tmp_path / "r.mcap")], bag, "is a folder"),
              (["annotate", str(db3)], db3, "wrong magic bytes"),
              (["retime", str(csv), "--speed", "0.5"], csv, "wrong magic bytes"),
-             (["info", str(bag)], bag, "is a folder")]  # fmt: skip
+             (["info", str(bag)], bag, "is a folder"),
+             (["doctor", str(bag)], bag, "is a folder")]  # fmt: skip
     for args, source, what in cases:
         capsys.readouterr()
         assert main(args) == 2, args

@@ -24,7 +24,7 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
 
-from labanrec.errors import InputError, LabanrecError, RecordingFormatError
+from labanrec.errors import InputError, LabanrecError, NotMcapError, RecordingFormatError
 from labanrec.io import cdr
 from labanrec.io.channel_reader import MAGIC
 from labanrec.io.recover import LostChunk, ReadStopped, salvage_records
@@ -79,6 +79,8 @@ def _has_magic(path: Path, report: DoctorReport) -> bool:
         with open(path, "rb") as stream:
             data_head = stream.read(8)
         size = path.stat().st_size
+    except IsADirectoryError:
+        raise NotMcapError("is a folder, not an MCAP file", path=path) from None
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror or exc}", path=path) from None
     if data_head != MAGIC:
