@@ -587,6 +587,16 @@ def test_a_retimed_import_is_checked_against_the_effort_its_retiming_asked_for(
     paced = tmp_path / "paced.mcap"
     assert main(["retime", str(imported), "--speed", "0.8", "-o", str(paced)]) == 0
     assert annotate(paced).expected is None
+    read = read_recording(sudden)  # a record asking for a value Time cannot take
+    bad = dict(read.metadata)
+    bad["labanrec.retime"] = {**read.metadata["labanrec.retime"],
+                              "expected_effort": {"time": "brisk"}}  # fmt: skip
+    with pytest.raises(InputError, match="expected_effort time 'brisk' is not one of"):
+        annotate(replace(read, metadata=bad))
+    shy = read_recording(RECORDINGS / "shy.mcap")  # the same in a file with an expression
+    bad = {**shy.metadata, "labanrec.retime": {"expected_effort": {"time": "brisk"}}}
+    with pytest.raises(InputError, match=r"labanrec\.retime: expected_effort: must be one of"):
+        annotate(replace(shy, metadata=bad))
 
 
 # --------------------------------------------------------------------------- bad input

@@ -626,7 +626,13 @@ def session_expression(recording: Recording) -> Expression | None:
             f"labanrec.session: {exc.message}", path=recording.trajectory.source
         ) from None
     effort = recording.retimed_effort
-    return expression if effort is None else _with_effort(expression, effort)
+    if effort is None:
+        return expression
+    try:
+        return _with_effort(expression, effort)
+    except ValueError as exc:  # a record labanrec did not write so
+        raise InputError(f"labanrec.retime: expected_effort: {exc}",
+                         path=recording.trajectory.source) from None  # fmt: skip
 
 
 def _replay_rate(recording: Recording | None) -> float:
@@ -731,6 +737,11 @@ def annotate_trajectory(
     elif recording is not None and recording.retimed_effort:
         # No expression (an imported log), but a retiming asked for a Time or a Flow.
         asked = {k: v for k, v in recording.retimed_effort.items() if k in annotation.labels}
+        for feature, value in asked.items():
+            if value not in annotation.labels[feature].margins:
+                raise InputError(f"labanrec.retime: expected_effort {feature} {value!r} is "
+                                 f"not one of {', '.join(annotation.labels[feature].margins)}",
+                                 path=trajectory.source)  # fmt: skip
         if asked:
             what = ", ".join(f"{k} {v}" for k, v in asked.items())
             annotation = checked_against(annotation, asked, f"the retiming ({what})")
