@@ -443,7 +443,8 @@ def test_a_stage_given_another_format_names_the_import_that_works(
     assert capsys.readouterr().err.strip().endswith("not an MCAP file (wrong magic bytes)")
 
 
-def _with_second_topic(kind: str, path: Path, log: dict[str, Any], second: str) -> Path:
+def _with_second_topic(kind: str, path: Path, log: dict[str, Any], second: str,
+                       second_topic: str | None = None) -> Path:  # fmt: skip
     """A bag with the arm's JointStates on /franka_state_controller/joint_states and a
     second JointState topic: the gripper's fingers ("gripper", as franka_ros records them;
     "renaming-gripper": their names change order between messages) or the arm's joints
@@ -460,8 +461,8 @@ def _with_second_topic(kind: str, path: Path, log: dict[str, Any], second: str) 
         arm = writer.add_connection("/franka_state_controller/joint_states", js.__msgtype__,
                                     typestore=store)  # fmt: skip
         topic = "gripper" if second.endswith("gripper") else second
-        other = writer.add_connection(f"/franka_{topic}/joint_states", js.__msgtype__,
-                                      typestore=store)  # fmt: skip
+        other = writer.add_connection(second_topic or f"/franka_{topic}/joint_states",
+                                      js.__msgtype__, typestore=store)  # fmt: skip
         for k, (t, q) in enumerate(zip(log["t"], log["q"], strict=True)):
             ns = 1_600_000_000_000_000_000 + int(round(t * 1e9))
             extra = {"seq": k} if ros1 else {}
@@ -523,6 +524,14 @@ def test_the_arm_topic_is_picked_beside_the_gripper_topic(
     options = ImportOptions(topic="/franka_arm/joint_states")  # the second: every 10th sample
     (chosen,) = import_file(source, tmp_path / "both.mcap", options)
     assert len(read_recording(chosen).trajectory.q_rad) == (len(log["q"]) + 9) // 10
+    # /joint_states holding the gripper alone gives way to the arm's topic.
+    grip = _with_second_topic(kind if kind != "bare-mcap" else "mcap", tmp_path / f"js-{name}",
+                              log, "gripper", "/joint_states")  # fmt: skip
+    source = next(grip.glob("*.mcap")) if kind == "bare-mcap" else grip
+    (done,) = import_file(source, tmp_path / "js.mcap")
+    record = read_recording(done).metadata["labanrec.import"]
+    assert record["read_from"] == "/franka_state_controller/joint_states"
+    assert record["fingers_read_from"] == "/joint_states"
 
 
 def test_the_stages_read_the_arm_topic_of_a_bare_bag_file(
