@@ -22,6 +22,7 @@ robomimic layout ``data/demo_N/obs/joint_pos`` detected, or any dataset by ``key
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import io
 import json
@@ -693,13 +694,14 @@ def read_bag(path: Path, options: ImportOptions) -> Episode:
             all_topics = ", ".join(sorted({c.topic for c in reader.connections}))
             joint_topics = sorted({c.topic for c in reader.connections if c.msgtype == JOINT_STATE})
 
-            def names_of(topic: str) -> list[str]:
+            @functools.cache  # asked by the topic choice and by the fingers' search
+            def names_of(topic: str) -> tuple[str, ...]:
                 """The joint names of the topic's first message."""
                 first = [c for c in reader.connections if c.topic == topic]
                 for _connection, _timestamp, data in reader.messages(connections=first):
                     msg: Any = reader.deserialize(data, JOINT_STATE)
-                    return [str(n) for n in msg.name]
-                return []
+                    return tuple(str(n) for n in msg.name)
+                return ()
 
             def read_topic(topic: str) -> tuple[list[int], list[cdr.JointStateBatch]]:
                 """Every message of ``topic``: log times and decoded batches."""
@@ -757,6 +759,7 @@ def read_mcap(path: Path, options: ImportOptions) -> Episode:
         t for t, n in types.items() if n in (JOINT_STATE, "sensor_msgs/JointState")
     )
 
+    @functools.cache  # asked by the topic choice and by the fingers' search
     def names_of(topic: str) -> tuple[str, ...]:
         """The joint names of the topic's first message."""
         for batch in iter_channel(path, topic, JOINT_STATE):
