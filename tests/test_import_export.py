@@ -565,6 +565,10 @@ def test_the_stages_read_the_arm_topic_of_a_bare_bag_file(
     err = capsys.readouterr().err
     assert "no channel '/joint_states'; JointState channels: /franka_arm/joint_states, " in err
     assert read_recording(two, topic="/franka_arm/joint_states").topic == "/franka_arm/joint_states"
+    # /joint_states holding the gripper alone: the stages read the arm's topic, as import does.
+    grip = _with_second_topic("mcap", tmp_path / "js", log, "gripper", "/joint_states")
+    (js,) = grip.glob("*.mcap")
+    assert read_recording(js).topic == "/franka_state_controller/joint_states"
 
 
 def test_a_retimed_import_is_checked_against_the_effort_its_retiming_asked_for(

@@ -47,11 +47,10 @@ from labanrec.io.blocks import BlockWriter
 from labanrec.io.channel_reader import MAGIC as MCAP_MAGIC
 from labanrec.io.channel_reader import iter_channel
 from labanrec.io.mcapfile import RecordingWriter
-from labanrec.io.recording import sha256_of
+from labanrec.io.recording import choose_joint_topic, sha256_of
 from labanrec.io.trajectory import (
     GAP_FACTOR,
     MIN_RATE_HZ,
-    carries_arm_joints,
     default_arm,
     held_joint_columns,
     infer_arm,
@@ -442,13 +441,11 @@ def match_columns(
 
 
 def _pick_topic(path: Path, topics: Sequence[str], wanted: str | None, all_topics: str,
-                names_of: Callable[[str], Sequence[str]] | None = None,
-                options: ImportOptions | None = None) -> str:  # fmt: skip
-    """The JointState topic to read: ``--topic``, else ``/joint_states`` (unless it holds
-    only a gripper's joints beside other JointState topics), else the only one, else the
-    only one whose first message names every joint of the arm (a robot's state beside its
-    gripper's, as franka_ros records them; ``names_of`` reads a topic's first message's
-    names)."""
+                names_of: Callable[[str], Sequence[str]],
+                options: ImportOptions) -> str:  # fmt: skip
+    """The JointState topic to read: ``--topic``, else as
+    :func:`~labanrec.io.recording.choose_joint_topic` picks it (``names_of`` reads a
+    topic's first message's names)."""
     if wanted is not None:
         if wanted not in topics:
             raise InputError(
@@ -459,26 +456,11 @@ def _pick_topic(path: Path, topics: Sequence[str], wanted: str | None, all_topic
         return wanted
     if not topics:
         raise InputError(f"no {JOINT_STATE} topic (topics: {all_topics or '(none)'})", path=path)
-
-    def carries(topic: str) -> bool | None:
-        """Whether ``topic`` holds the arm's joints (None: not known here)."""
-        if names_of is None or options is None:
-            return None
-        return carries_arm_joints(names_of(topic), options.joints, options.robot)
-
-    # A /joint_states of the gripper alone gives way to the arm's own topic.
-    if "/joint_states" in topics and (len(topics) == 1 or carries("/joint_states") is not False):
-        return "/joint_states"
-    if len(topics) == 1:
-        return topics[0]
-    if names_of is not None and options is not None:
-        with_arm = [t for t in topics if carries(t)]
-        if len(with_arm) == 1:
-            return with_arm[0]
-    if "/joint_states" in topics:  # no other holds the arm: its read names what is missing
-        return "/joint_states"
-    raise InputError(f"several JointState topics ({', '.join(topics)}); choose one with --topic",
-                     path=path)  # fmt: skip
+    chosen = choose_joint_topic(topics, names_of, joints=options.joints, arm=options.robot)
+    if chosen is None:
+        raise InputError(f"several JointState topics ({', '.join(topics)}); choose one with "
+                         "--topic", path=path)  # fmt: skip
+    return chosen
 
 
 @dataclass(frozen=True)

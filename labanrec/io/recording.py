@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -182,6 +182,35 @@ DEFAULT_JOINT_TOPIC = "/joint_states"
 """The JointState topic the stages read unless ``--topic`` names another."""
 
 
+def choose_joint_topic(
+    topics: Sequence[str],
+    names_of: Callable[[str], Sequence[str]],
+    *,
+    joints: Sequence[str] | None = None,
+    arm: Arm | None = None,
+) -> str | None:
+    """Of a file's JointState topics, the one to read when none is named:
+    :data:`DEFAULT_JOINT_TOPIC` (unless it holds only other joints, a gripper's, beside
+    other topics), else the only one, else the only one whose first message names every
+    joint of the arm (the robot's state beside its gripper's, as franka_ros records them),
+    else :data:`DEFAULT_JOINT_TOPIC` again (its read names what it lacks); None when that
+    leaves no choice. ``names_of`` gives a topic's first message's joint names. The one
+    rule of ``labanrec import`` and of every stage's read."""
+
+    def carries(topic: str) -> bool:
+        return carries_arm_joints(names_of(topic), joints, arm)
+
+    default = DEFAULT_JOINT_TOPIC in topics
+    if default and (len(topics) == 1 or carries(DEFAULT_JOINT_TOPIC)):
+        return DEFAULT_JOINT_TOPIC
+    if len(topics) == 1:
+        return topics[0]
+    with_arm = [t for t in topics if carries(t)]
+    if len(with_arm) == 1:
+        return with_arm[0]
+    return DEFAULT_JOINT_TOPIC if default else None
+
+
 def joint_topic(
     path: Path,
     topic: str,
@@ -191,25 +220,25 @@ def joint_topic(
     arm: Arm | None = None,
     summary: Summary | None = None,
 ) -> str:
-    """The JointState topic to read: ``topic``, except that where the default
-    (:data:`DEFAULT_JOINT_TOPIC`) is absent, the file's only JointState channel, else the
-    only one whose first message names every joint of the arm (a bare ``ros2 bag`` file
-    with the arm's state beside its gripper's: the choice ``labanrec import`` makes).
-    Anything else is left to the read, which names the file's JointState channels
-    (``summary``: the file's, when read already)."""
-    if topic in channels or topic != DEFAULT_JOINT_TOPIC:
+    """The JointState topic to read: ``topic`` when it is not the default
+    (:data:`DEFAULT_JOINT_TOPIC`), else the one :func:`choose_joint_topic` picks among the
+    file's JointState channels (a bare ``ros2 bag`` file with the arm's state beside its
+    gripper's). Anything else is left to the read, which names the file's JointState
+    channels (``summary``: the file's, when read already)."""
+    if topic != DEFAULT_JOINT_TOPIC:
         return topic
     candidates = sorted(t for t, kind in channels.items()
                         if kind in (cdr.TYPE_NAME, "sensor_msgs/JointState"))  # fmt: skip
-    if len(candidates) == 1:
-        return candidates[0]
-    with_arm = []
-    for candidate in candidates:
+    if not candidates:
+        return topic
+
+    @functools.cache
+    def names_of(candidate: str) -> tuple[str, ...]:
         for _log_times, batch in iter_joint_states(path, candidate, summary=summary):
-            if carries_arm_joints(batch.names, joints, arm):
-                with_arm.append(candidate)
-            break
-    return with_arm[0] if len(with_arm) == 1 else topic
+            return batch.names
+        return ()
+
+    return choose_joint_topic(candidates, names_of, joints=joints, arm=arm) or topic
 
 
 def resolve_arm(
