@@ -9,12 +9,14 @@ from __future__ import annotations
 import itertools
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from labanrec import robot
+from labanrec.errors import CheckFailed
 from labanrec.io.trajectory import load_trajectory
 from labanrec.motion import playback
 from labanrec.motion.playback import (
@@ -148,7 +150,7 @@ def test_the_simulation_ahead_of_the_checks_changes_nothing(
     the ramp starts from the state before it)."""
     options = ReplayOptions(until_s=2.0, tracking_tolerance_rad=0.5)
     ahead = _replayed(options, push_nm)
-    monkeypatch.setattr(playback, "AHEAD_BLOCKS", 1)
+    monkeypatch.setattr(playback, "AHEAD_STEPS", playback.BLOCK_STEPS)
     checked_first = _replayed(options, push_nm)
     assert ahead.completed == (push_nm == 0.0) and ahead.reason == checked_first.reason
     assert ahead.phases == checked_first.phases
@@ -158,6 +160,43 @@ def test_the_simulation_ahead_of_the_checks_changes_nothing(
     # those of the logged command.
     logged = limit_shares(at_rest_around(ahead.q_cmd_rad))
     assert ahead.command["limit_shares"] == logged
+
+
+@pytest.mark.parametrize("options", [
+    ReplayOptions(loops=2, return_home=True, until_s=3.0),
+    ReplayOptions(until_s=3.0, tracking_tolerance_rad=1e-5),  # a stop as the playback starts
+])  # fmt: skip
+def test_the_simulation_begun_while_the_plan_is_checked_changes_nothing(
+    options: ReplayOptions,
+) -> None:
+    """replay_trajectory simulates the stream while its feed-forward is made, part by part,
+    and the plan is checked (SimulationAhead): the result is the one of a plan checked
+    first and run after, bit for bit, completed or stopped, and no worker is left."""
+    trajectory = load_trajectory(RECORDINGS / "shy.mcap")
+    ahead = playback.replay_trajectory(trajectory, options)
+    plan = plan_replay(trajectory, options)
+    assert len(plan.stream.q_rad) > 2 * playback.FEED_FORWARD_ROWS  # supplied in parts
+    sim = PlaybackSim(plan.start_pose_rad, plan.finger_m)
+    playback.check_collision_free(sim, plan, trajectory, options)
+    phases, reason = run_plan(sim, plan, options)
+    after = result_from(sim, plan, phases, reason, 1.0)
+    assert ahead.completed == (options.tracking_tolerance_rad > 1e-3)
+    assert ahead.reason == after.reason and ahead.phases == after.phases
+    for name in ("q_rad", "dq_rad_s", "effort_nm", "q_cmd_rad", "dq_cmd_rad_s", "tau_cmd_nm"):
+        assert np.array_equal(getattr(ahead, name), getattr(after, name)), name
+    assert not [t for t in threading.enumerate() if t.name == "labanrec-native-loop"]
+
+
+def test_a_refusal_after_the_simulation_began_stops_it_and_writes_nothing(
+    tmp_path: Path,
+) -> None:
+    """The contact check comes after the simulation ahead has begun: a move to start into
+    the floor is refused (CheckFailed), the simulation is stopped and no log is left."""
+    low = (0.0, 1.7, 0.0, -1.2, 0.0, 1.0, 0.8)  # the forearm in the floor
+    with pytest.raises(CheckFailed, match="collide"):
+        replay(RECORDINGS / "sad.mcap", tmp_path / "x.mcap", ReplayOptions(from_pose_rad=low))
+    assert not [t for t in threading.enumerate() if t.name == "labanrec-native-loop"]
+    assert not list(tmp_path.iterdir())
 
 
 def test_the_planned_gravity_is_the_rnea_of_every_sample_to_a_milli_newton_metre() -> None:

@@ -27,8 +27,12 @@ as a real arm (a Panda's FCI, say) demands, on the file's arm (``--robot``):
    its velocity, so the D term acts on the velocity error. Gravity is compensated
    by MuJoCo (body gravcomp through the actuators), from the same URDF. The 1 kHz loop
    runs natively (``mujoco.rollout``), in blocks checked afterwards (:class:`PlaybackSim`),
-   simulated on a worker thread while the blocks before them are checked and logged.
-   Before playback begins the start tolerance (like MoveIt's allowed start tolerance) is
+   simulated on a worker thread while the blocks before them are checked and logged. The
+   worker begins as soon as the stream is planned, while the feed-forward is made (part
+   by part) and the preflight and the contact check run (:class:`SimulationAhead`);
+   nothing it simulates is checked, logged or shown before they have passed, and a
+   refusal drops it: the result is that of a run begun after them, bit for bit. Before
+   playback begins the start tolerance (like MoveIt's allowed start tolerance) is
    checked.
 4. Safety: the replay stops smoothly (a Ruckig stop to rest from the last commanded
    state) and exits 1, with the log written up to the stop, when a joint's tracking
@@ -43,11 +47,12 @@ from that instant (the state the command of row k is compared with is the same i
 
 from __future__ import annotations
 
+import itertools
 import math
 import queue
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -81,7 +86,9 @@ from labanrec.motion.stream import (
     feed_forward,
     limit_shares,
     limit_violations,
+    motion_feed_forward,
     plan_stream,
+    planned_gravity,
     preflight,
     stop_ramp,
 )
@@ -102,6 +109,7 @@ __all__ = [
     "ReplayPlan",
     "ReplayResult",
     "RowSink",
+    "SimulationAhead",
     "Violation",
     "plan_replay",
     "replay_trajectory",
@@ -148,8 +156,11 @@ joint torques applied from outside (``data.qfrc_applied`` when the run starts: a
 BLOCK_STEPS = 500
 """Control periods simulated per native rollout call (then checked, logged, streamed)."""
 
-AHEAD_BLOCKS = 8
-"""Blocks the native loop may simulate ahead of the checks (see :class:`_NativeLoop`)."""
+AHEAD_STEPS = 128_000
+"""Control periods the native loop may simulate ahead of the checks (see
+:class:`_NativeLoop`): about a second of this machine's physics, which the making of the
+feed-forward and the preflight of a long log take (:class:`SimulationAhead`); held, their
+states and sensors take 30 MB on the Panda (nothing is held once the checks keep up)."""
 
 STOP_CHECK_STEPS = 5
 """The tracking error is checked every this many control periods (torques every one)."""
@@ -593,7 +604,39 @@ def plan_replay(trajectory: JointTrajectory, options: ReplayOptions) -> ReplayPl
     """The playback command, the whole stream around it, and its preflight.
 
     Raises:
-        PreflightFailed: the stream would exceed a limit (nothing runs).
+        PreflightFailed: the stream would exceed a limit.
+        InputError: unusable options or log.
+    """
+    planned = _plan_command(trajectory, options)
+    s = planned.command
+    ff, gravity = feed_forward(s.q_rad, s.dq_rad_s, s.ddq_rad_s2, planned.finger_m,
+                               trajectory.arm)  # fmt: skip
+    return _checked_plan(trajectory, options, planned, ff, gravity)
+
+
+@dataclass(frozen=True)
+class _PlannedCommand:
+    """The whole command stream of a replay before its torques and its preflight.
+
+    Attributes:
+        command: The stream (move to start, playback, loops, return).
+        playback: The log's window as a command (the stream's playback, before the moves).
+        finger_m: (held,) the held joints' positions.
+        start_pose_rad: (dof,) where the robot starts (and returns).
+    """
+
+    command: CommandStream
+    playback: PlaybackCommand
+    finger_m: FloatArray
+    start_pose_rad: FloatArray
+
+
+def _plan_command(trajectory: JointTrajectory, options: ReplayOptions) -> _PlannedCommand:
+    """The first half of :func:`plan_replay`: the start pose, the playback command and the
+    stream around it.
+
+    Raises:
+        PreflightFailed: the log's motion exceeds the limits (the fix named).
         InputError: unusable options or log.
     """
     arm = trajectory.arm
@@ -613,17 +656,38 @@ def plan_replay(trajectory: JointTrajectory, options: ReplayOptions) -> ReplayPl
         if trajectory.finger_m.shape[1] == len(held)
         else held
     )
-    ff, gravity = feed_forward(stream.q_rad, stream.dq_rad_s, stream.ddq_rad_s2, finger, arm)
-    checked = preflight(stream, ff, gravity, trajectory.joint_names, arm)
+    return _PlannedCommand(stream, playback, finger, start_pose)
+
+
+def _checked_plan(
+    trajectory: JointTrajectory,
+    options: ReplayOptions,
+    planned: _PlannedCommand,
+    ff_nm: FloatArray,
+    gravity_nm: FloatArray,
+    *,
+    refused: Callable[[], None] | None = None,
+) -> ReplayPlan:
+    """The second half of :func:`plan_replay`: the stream with its torques, preflighted
+    (``refused`` is called on a refusal before the fix is searched for).
+
+    Raises:
+        PreflightFailed: the stream would exceed a limit (the fix named).
+    """
+    arm = trajectory.arm
+    checked = preflight(planned.command, ff_nm, gravity_nm, trajectory.joint_names, arm)
     found = list(checked.violations)
     if found:
+        if refused is not None:
+            refused()
         fix = (
-            _rate_fix(trajectory, options, playback)
+            _rate_fix(trajectory, options, planned.playback)
             if any(v.quantity in ("torque", "jerk", "acceleration", "velocity") for v in found)
             else "replay a window inside the position limits (--start-offset, --until)"
         )
         raise PreflightFailed(found, fix, path=trajectory.source)
-    return ReplayPlan(stream, checked, ff, gravity, finger, start_pose, arm)
+    return ReplayPlan(planned.command, checked, ff_nm, gravity_nm, planned.finger_m,
+                      planned.start_pose_rad, arm)  # fmt: skip
 
 
 COLLISION_CHECK_STEPS = 10
@@ -867,6 +931,14 @@ class LoggedRows:
 
 RowSink = Callable[[LoggedRows], None]
 
+ControlRows = Callable[[int, int], FloatArray]
+"""The native loop's control rows [a, b) of a command, (b - a, nu + nv), made as a block
+needs them (:meth:`PlaybackSim._control_rows`)."""
+
+NativeBlock = tuple[int, FloatArray, FloatArray, FloatArray]
+"""A block of the native loop: its first step, the states after each of its steps, their
+sensor data and the control rows it applied."""
+
 
 def _add_playback_sensors(spec: mujoco.MjSpec, arm: Arm) -> None:
     """Sensors the native loop records each step: the contacts found (any pair, one
@@ -879,66 +951,174 @@ def _add_playback_sensors(spec: mujoco.MjSpec, arm: Arm) -> None:
 
 
 class _NativeLoop:
-    """The native loop of a :meth:`PlaybackSim.run` on a worker thread, ahead of its checks.
+    """The native loop of a stream on a worker thread, ahead of its checks.
 
-    ``mujoco.rollout`` releases the GIL, so block b + 1 is simulated while the caller's
-    thread checks and logs block b. Nothing runs that was not preflighted: the whole command
-    was checked before the run began, and this only simulates it. A block simulated ahead of
-    a stop is discarded, and the caller rewinds to the state before the stop, so the result
-    is that of a loop that checks before each step, bit for bit. At most
-    :data:`AHEAD_BLOCKS` blocks wait to be checked.
+    ``mujoco.rollout`` releases the GIL, so the worker simulates the next block while the
+    caller's thread checks and logs the last. Nothing is used that was not preflighted:
+    the checks begin once the whole command has passed, and this only simulates it, at
+    most :data:`AHEAD_STEPS` control periods ahead of them. A block simulated ahead of a
+    stop is discarded, and the caller rewinds to the state before the stop, so the result
+    is that of a loop that checks before each step, bit for bit (how the stream is cut
+    into blocks changes nothing).
+
+    The control may be supplied as it is made (:meth:`supply`: the rows up to where it is
+    ready; the worker waits for the rest), so the simulation overlaps the making of the
+    feed-forward and the preflight (:class:`SimulationAhead`). Blocks are
+    :data:`BLOCK_STEPS` long and end at each of ``breaks`` (the stream's phases), so a
+    phase is consumed as blocks of its own (:meth:`blocks`).
 
     Iterating yields (first step b, states (k, nstate) after each of steps b..b+k-1,
-    sensor data (k, nsensordata)); leaving the ``with`` block stops the worker.
+    sensor data (k, nsensordata), control rows (k, nu + nv)); leaving the ``with`` block
+    stops the worker.
     """
 
     def __init__(self, native: rollout.Rollout, model: mujoco.MjModel, data: mujoco.MjData,
-                 control: FloatArray, state0: FloatArray) -> None:  # fmt: skip
+                 steps: int, control: ControlRows, state0: FloatArray, *,
+                 breaks: Sequence[int] = (), ready: int | None = None) -> None:  # fmt: skip
         self._native, self._model, self._data = native, model, data
         self._control, self._state0 = control, state0
-        self._out: queue.SimpleQueue[tuple[int, FloatArray, FloatArray] | BaseException | None]
+        self._steps = n = steps
+        self._edges = sorted({0, n, *(int(x) for x in breaks if 0 < x < n)})
+        # Under self._moved: the control rows made [0, ready), the steps checked
+        # [0, taken) and whether the worker is to stop.
+        self._moved = threading.Condition()
+        self._ready = n if ready is None else ready
+        self._taken = 0
+        self._halt = False
+        self._out: queue.SimpleQueue[NativeBlock | BaseException | None]
         self._out = queue.SimpleQueue()
-        self._credits = threading.Semaphore(AHEAD_BLOCKS)
-        self._halt = threading.Event()
         self._thread = threading.Thread(target=self._simulate, name="labanrec-native-loop",
                                         daemon=True)  # fmt: skip
+        self._started = self._closed = False
+
+    def supply(self, stop: int) -> None:
+        """The control rows up to ``stop`` are made: the worker may simulate them."""
+        with self._moved:
+            self._ready = max(self._ready, stop)
+            self._moved.notify_all()
+
+    def _next(self, b: int, hi: int) -> int:
+        """The length of the block from step ``b`` (its segment ending at ``hi``), once it
+        may be simulated; 0: stopped meanwhile."""
+        with self._moved:
+            k = max(1, min(hi - b, BLOCK_STEPS, AHEAD_STEPS))
+            while not self._halt and (self._ready < b + k or b + k > self._taken + AHEAD_STEPS):
+                self._moved.wait()
+            if self._halt:
+                return 0
+            return k
 
     def _simulate(self) -> None:
         model, control, state = self._model, self._control, self._state0
-        n, nstate = len(control), len(state)
+        nstate = len(state)
         try:
-            for b in range(0, n, BLOCK_STEPS):
-                self._credits.acquire()
-                if self._halt.is_set():
-                    return
-                k = min(BLOCK_STEPS, n - b)
-                states = np.empty((1, k, nstate))
-                sensors = np.empty((1, k, model.nsensordata))
-                self._native.rollout([model], [self._data], state[None, :],
-                                     control[None, b : b + k], control_spec=CONTROL_SPEC,
-                                     skip_checks=True, nstep=k, state=states,
-                                     sensordata=sensors)  # fmt: skip
-                state = states[0, k - 1]
-                self._out.put((b, states[0], sensors[0]))
+            for lo, hi in itertools.pairwise(self._edges):
+                b = lo
+                while b < hi:
+                    k = self._next(b, hi)
+                    if not k:
+                        return
+                    rows = control(b, b + k)
+                    states = np.empty((1, k, nstate))
+                    sensors = np.empty((1, k, model.nsensordata))
+                    self._native.rollout([model], [self._data], state[None, :], rows[None],
+                                         control_spec=CONTROL_SPEC, skip_checks=True, nstep=k,
+                                         state=states, sensordata=sensors)  # fmt: skip
+                    state = states[0, k - 1]
+                    self._out.put((b, states[0], sensors[0], rows))
+                    b += k
             self._out.put(None)
         except BaseException as exc:  # handed to the caller's thread
             self._out.put(exc)
 
-    def __iter__(self) -> Iterator[tuple[int, FloatArray, FloatArray]]:
+    def blocks(self, first: int, stop: int) -> Iterator[NativeBlock]:
+        """The blocks of steps [first, stop), in order (the next ones the loop has)."""
+        if stop <= first:
+            return
+        expected = first
         while (item := self._out.get()) is not None:
             if isinstance(item, BaseException):
                 raise item
+            assert item[0] == expected, "the native loop's blocks are consumed in order"
             yield item
-            self._credits.release()
+            expected = item[0] + len(item[1])
+            with self._moved:
+                self._taken = expected
+                self._moved.notify_all()
+            if expected >= stop:
+                return
+
+    def __iter__(self) -> Iterator[NativeBlock]:
+        return self.blocks(0, self._steps)
+
+    def start(self) -> None:
+        if not self._started:
+            self._started = True
+            self._thread.start()
+
+    def close(self) -> None:
+        """Stop the worker (whatever it simulated past what was consumed is dropped)."""
+        if self._started and not self._closed:
+            self._closed = True
+            with self._moved:
+                self._halt = True
+                self._moved.notify_all()
+            self._thread.join()
 
     def __enter__(self) -> _NativeLoop:
-        self._thread.start()
+        self.start()
         return self
 
     def __exit__(self, *exc_info: object) -> None:
-        self._halt.set()
-        self._credits.release()  # a worker waiting for a credit wakes, and ends
-        self._thread.join()
+        self.close()
+
+
+class SimulationAhead:
+    """A command stream simulated ahead of its plan's checks (:meth:`PlaybackSim.ahead`).
+
+    The native loop starts from the arm's state when this is made and simulates the
+    stream as far as its control rows are made (:meth:`supply`, as the feed-forward is
+    computed), while the caller's thread finishes the plan: the feed-forward, the
+    preflight, the contact check. Nothing it simulates is checked, logged, shown or
+    handed out before :func:`run_plan` takes it, which happens only once the plan has
+    passed; a refusal leaves the ``with`` block, which stops it and drops what it
+    simulated. On a real arm nothing would move before the preflight passed; here
+    nothing that was simulated is kept before it did, and the result is the one a run
+    begun after the checks gives, bit for bit (tests/test_replay_limits.py).
+    """
+
+    def __init__(self, sim: PlaybackSim, stream: CommandStream,
+                 ff_nm: FloatArray | None = None) -> None:  # fmt: skip
+        self.sim, self.stream = sim, stream
+        n = len(stream.q_rad)
+        self.ff_nm = np.empty((n, sim.dof)) if ff_nm is None else ff_nm
+        self.state0 = sim._state()
+        self.control = sim._control_rows(stream.q_rad, stream.dq_rad_s, self.ff_nm)
+        self.loop = _NativeLoop(sim._rollout, sim.model, sim._native_data, n, self.control,
+                                self.state0, breaks=[p.first for p in stream.phases],
+                                ready=None if ff_nm is not None else 0)  # fmt: skip
+
+    def supply(self, first: int, ff_nm: FloatArray) -> None:
+        """The feed-forward of samples [first, first + len(ff_nm)): the worker may
+        simulate them."""
+        stop = first + len(ff_nm)
+        self.ff_nm[first:stop] = ff_nm
+        self.loop.supply(stop)
+
+    def start(self) -> None:
+        """Begin simulating (once)."""
+        self.loop.start()
+
+    def close(self) -> None:
+        """Stop the simulation (what it ran past what was taken is dropped)."""
+        self.loop.close()
+
+    def __enter__(self) -> SimulationAhead:
+        self.start()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
 
 
 class _RowLog:
@@ -985,7 +1165,7 @@ class PlaybackSim:
     the URDF's, which the feed-forward compensates), so spring, damper and feed-forward are
     one joint torque that needs no Python per step: the 1 kHz loop runs natively
     (:func:`mujoco.rollout.rollout`, :data:`BLOCK_STEPS` control periods a call, on a worker
-    thread up to :data:`AHEAD_BLOCKS` blocks ahead: :class:`_NativeLoop`). The checks of
+    thread up to :data:`AHEAD_STEPS` control periods ahead: :class:`_NativeLoop`). The checks of
     each step (torque, contact, tracking, velocity) are made on each block's states
     afterwards; a stop before step ``i`` rewinds the arm to the state it had there, so the
     result is the one a check before every step gives. Each row logs the measured state at
@@ -1036,6 +1216,9 @@ class PlaybackSim:
                     and {int(model.eq_obj1id[e]), int(model.eq_obj2id[e])} <= held):  # fmt: skip
                 model.eq_active0[e] = 0
                 self.data.eq_active[e] = 0
+        # The native loop's own: the caller's thread sets self.data between phases (and
+        # looks into contacts on it) while the worker simulates the next one.
+        self._native_data = mujoco.MjData(model)
         lim = self.arm.limits
         kp, kd = impedance_gains(self.arm)
         arm_act = list(ids.arm_actuators)
@@ -1084,6 +1267,50 @@ class PlaybackSim:
         mujoco.mj_setState(self.model, self.data, state, self._state_spec)
         mujoco.mj_forward(self.model, self.data)
 
+    def _control_rows(self, q_cmd: FloatArray, dq_cmd: FloatArray, ff_nm: FloatArray
+                      ) -> ControlRows:  # fmt: skip
+        """The native loop's control rows [a, b) (b - a, nu + nv) of commanded states, made
+        as each block needs them: the actuators' ``kp q_cmd + kd dq_cmd + ff``, then the
+        joint torques applied from outside now (held through the run: a push)."""
+        model, kp, kd, ctrl = self.model, self.kp, self.kd, self._ctrl
+        held = self.data.qfrc_applied.copy()
+
+        def rows(a: int, b: int) -> FloatArray:
+            control = np.zeros((b - a, model.nu + model.nv))
+            control[:, ctrl] = kp * q_cmd[a:b] + kd * dq_cmd[a:b] + ff_nm[a:b]
+            control[:, model.nu :] = held
+            return control
+
+        return rows
+
+    def ahead(self, stream: CommandStream, ff_nm: FloatArray | None = None) -> SimulationAhead:
+        """The whole ``stream`` simulated from the arm's state now, on the native loop's
+        worker, while its feed-forward is made (``ff_nm`` None: supplied part by part,
+        :meth:`SimulationAhead.supply`) and the plan is checked; :func:`run_plan` checks,
+        logs and hands out its blocks, phase by phase, once the plan has passed."""
+        return SimulationAhead(self, stream, ff_nm)
+
+    def restore(self, state: FloatArray) -> None:
+        """The arm back in a state taken before (MuJoCo's full physics state)."""
+        self._set_state(state.copy())
+
+    def track(
+        self,
+        ahead: SimulationAhead,
+        first: int,
+        q_cmd: FloatArray,
+        dq_cmd: FloatArray,
+        gravity_nm: FloatArray,
+        tolerance_rad: float | None,
+        progress: Callable[[int], None] | None = None,
+        on_chunk: Chunk | None = None,
+    ) -> tuple[int, str]:
+        """:meth:`run` on the stream's samples [first, first + len(q_cmd)) that ``ahead``
+        simulates (a phase of it), from the arm's state now, which is the one it had
+        before ``first``."""
+        return self._track(ahead.loop, first, q_cmd, dq_cmd, gravity_nm, tolerance_rad,
+                           progress, on_chunk)  # fmt: skip
+
     def run(
         self,
         q_cmd: FloatArray,
@@ -1100,12 +1327,26 @@ class PlaybackSim:
         ``on_chunk`` gets (time s, measured q (k, joints), commanded q (k, dof)) after every
         block (a live viewer: ``labanrec replay --rerun``).
         """
-        model, data = self.model, self.data
+        control = self._control_rows(q_cmd, dq_cmd, ff_nm)
+        with _NativeLoop(self._rollout, self.model, self._native_data, len(q_cmd), control,
+                         self._state()) as loop:  # fmt: skip
+            return self._track(loop, 0, q_cmd, dq_cmd, gravity_nm, tolerance_rad, progress,
+                               on_chunk)  # fmt: skip
+
+    def _track(
+        self,
+        loop: _NativeLoop,
+        first: int,
+        q_cmd: FloatArray,
+        dq_cmd: FloatArray,
+        gravity_nm: FloatArray,
+        tolerance_rad: float | None,
+        progress: Callable[[int], None] | None = None,
+        on_chunk: Chunk | None = None,
+    ) -> tuple[int, str]:
+        """:meth:`run` on steps [first, first + len(q_cmd)) of ``loop``, from the arm's
+        state now (the loop's before step ``first``)."""
         n = len(q_cmd)
-        kp, kd = self.kp, self.kd
-        control = np.zeros((n, model.nu + model.nv))
-        control[:, self._ctrl] = kp * q_cmd + kd * dq_cmd + ff_nm
-        control[:, model.nu :] = data.qfrc_applied  # held through the run
         state = self._state()
         # The measured rows go straight into the log (rows past a stop are written over by
         # what runs next, never handed out).
@@ -1113,36 +1354,35 @@ class PlaybackSim:
         log.reserve(s0 + n)
         q, dq = log.q_rad[s0 : s0 + n], log.dq_rad_s[s0 : s0 + n]
         reason, done = "", n
-        with _NativeLoop(self._rollout, model, data, control, state) as blocks:
-            for b, states, sensors in blocks:
-                k = len(states)
-                before = np.vstack([state[None, :], states[: k - 1]])  # the state before each
-                q[b : b + k], dq[b : b + k] = before[:, self._qpos], before[:, self._qvel]
-                stop = -1
-                if tolerance_rad is not None:
-                    # The joint torque before step i: control - kp q - kd dq + gravity
-                    # (spring, damper, feed-forward, gravity).
-                    total = control[b : b + k, self._ctrl] + gravity_nm[b : b + k]
-                    stop, reason = self._first_stop(b, k, q, dq, total, q_cmd, sensors[:, 0],
-                                                    tolerance_rad)  # fmt: skip
-                if stop >= 0:
-                    done = stop
-                    state = before[stop - b]
-                else:
-                    state = states[k - 1]
-                end = min(b + k, done)
-                if end > b:
-                    self._log(s0 + b, sensors[: end - b, 1 : 1 + self.width], q_cmd[b:end],
-                              dq_cmd[b:end])  # fmt: skip
-                if progress is not None:
-                    progress(self.steps + b)
-                if on_chunk is not None and end > b:
-                    on_chunk((self.steps + np.arange(b, end)) * DT_S, q[b:end], q_cmd[b:end])
-                if stop >= 0:
-                    break
-                if tolerance_rad is not None and _stop_requested.is_set():  # not the ramp's
-                    done, reason = end, INTERRUPTED
-                    break
+        for at, states, sensors, control in loop.blocks(first, first + n):
+            b, k = at - first, len(states)
+            before = np.vstack([state[None, :], states[: k - 1]])  # the state before each
+            q[b : b + k], dq[b : b + k] = before[:, self._qpos], before[:, self._qvel]
+            stop = -1
+            if tolerance_rad is not None:
+                # The joint torque before step i: control - kp q - kd dq + gravity
+                # (spring, damper, feed-forward, gravity).
+                total = control[:, self._ctrl] + gravity_nm[b : b + k]
+                stop, reason = self._first_stop(b, k, q, dq, total, q_cmd, sensors[:, 0],
+                                                tolerance_rad)  # fmt: skip
+            if stop >= 0:
+                done = stop
+                state = before[stop - b]
+            else:
+                state = states[k - 1]
+            end = min(b + k, done)
+            if end > b:
+                self._log(s0 + b, sensors[: end - b, 1 : 1 + self.width], q_cmd[b:end],
+                          dq_cmd[b:end])  # fmt: skip
+            if progress is not None:
+                progress(self.steps + b)
+            if on_chunk is not None and end > b:
+                on_chunk((self.steps + np.arange(b, end)) * DT_S, q[b:end], q_cmd[b:end])
+            if stop >= 0:
+                break
+            if tolerance_rad is not None and _stop_requested.is_set():  # not the ramp's
+                done, reason = end, INTERRUPTED
+                break
         self._set_state(state.copy())
         self.steps += done
         return done, reason
@@ -1264,8 +1504,13 @@ def run_plan(
     options: ReplayOptions,
     progress: Callable[[float, float], None] | None = None,
     on_chunk: Chunk | None = None,
+    *,
+    ahead: SimulationAhead | None = None,
 ) -> tuple[list[Phase], str]:
-    """Run the stream phase by phase; on a stop, the ramp from the last commanded state."""
+    """Run the stream phase by phase; on a stop, the ramp from the last commanded state.
+
+    ``ahead``: the stream already simulating (:meth:`PlaybackSim.ahead`, begun from the
+    arm's state then, its control supplied as it was made); None: begun now."""
     stream = plan.stream
     total_s = len(stream.q_rad) * DT_S
     report = None if progress is None else (lambda i: progress(i * DT_S, total_s))
@@ -1275,11 +1520,16 @@ def run_plan(
     # acceleration and jerk limits: 0.29-0.53 s on the built-in arms; then the hold),
     # logged without a copy (a longer ramp grows the log: one copy).
     sim.reserve(len(stream.q_rad) + int((2.0 + STOP_HOLD_S) * CONTROL_RATE_HZ))
+    own = ahead is None
+    running = sim.ahead(stream, plan.ff_nm) if ahead is None else ahead
     _stop_requested.clear()
     _simulating.set()  # from here a stop request is a safety stop (request_stop)
     try:
-        return _run_phases(sim, plan, options, bounds, report, on_chunk)
+        running.start()  # (one begun already goes on)
+        return _run_phases(sim, plan, options, bounds, report, on_chunk, running)
     finally:
+        if own:
+            running.close()
         _simulating.clear()
         _stop_requested.clear()
 
@@ -1291,9 +1541,12 @@ def _run_phases(
     bounds: list[tuple[str, int, int]],
     report: Callable[[int], None] | None,
     on_chunk: Chunk | None,
+    ahead: SimulationAhead,
 ) -> tuple[list[Phase], str]:
-    """:func:`run_plan`'s phases, and the safety stop after a reason to stop."""
+    """:func:`run_plan`'s phases, each the blocks of its steps from ``ahead``, and the
+    safety stop after a reason to stop."""
     stream = plan.stream
+    sim.restore(ahead.state0)  # where the simulation ahead began
     phases: list[Phase] = []
     reason, last_applied = "", 0
     for name, first, last in bounds:
@@ -1307,15 +1560,15 @@ def _run_phases(
         stop = last + 1 if last == len(stream.q_rad) - 1 else last
         sl = slice(first, stop)
         start_s = sim.steps * DT_S
-        done, reason = sim.run(stream.q_rad[sl], stream.dq_rad_s[sl], plan.ff_nm[sl],
-                               plan.gravity_nm[sl],
-                               options.tracking_tolerance_rad if playing else MOVE_TOLERANCE_RAD,
-                               report, on_chunk)  # fmt: skip
+        tolerance = options.tracking_tolerance_rad if playing else MOVE_TOLERANCE_RAD
+        done, reason = sim.track(ahead, first, stream.q_rad[sl], stream.dq_rad_s[sl],
+                                 plan.gravity_nm[sl], tolerance, report, on_chunk)  # fmt: skip
         last_applied = first + done - 1
         phases.append(Phase(name, start_s, sim.steps * DT_S))
         if reason:
             break
     if reason:
+        ahead.close()  # its worker simulates on the data the ramp is run on
         _safety_stop(sim, plan, max(last_applied, 0), on_chunk)
         phases.append(Phase("safety_stop", phases[-1].end_s if phases else 0.0,
                             sim.steps * DT_S))  # fmt: skip
@@ -1344,24 +1597,57 @@ def replay_trajectory(
     """Plan and preflight the whole command, then run it on the simulated arm (the
     trajectory's: its limits, its MuJoCo scene and collision geometry).
 
+    The physics begins while the command's torques are made and checked (see
+    :class:`SimulationAhead`): nothing is checked, logged or streamed before the plan
+    has passed, and a refusal drops what was simulated.
+
     ``on_chunk`` streams what is simulated as it goes (see :meth:`PlaybackSim.run`);
     ``on_rows`` gets the logged rows block by block, in order, as they are final.
 
     Raises:
-        PreflightFailed: the command would exceed a limit (nothing is simulated).
+        PreflightFailed: the command would exceed a limit (nothing is logged).
         CheckFailed: the command would put the arm in contact (see
             :func:`check_collision_free`).
         InputError: unusable options or log.
     """
-    plan = plan_replay(trajectory, options)
-    sim = PlaybackSim(plan.start_pose_rad, plan.finger_m, plan.arm, on_rows)
-    check_collision_free(sim, plan, trajectory, options)
     if options.dry_run:
+        plan = plan_replay(trajectory, options)
+        sim = PlaybackSim(plan.start_pose_rad, plan.finger_m, plan.arm, on_rows)
+        check_collision_free(sim, plan, trajectory, options)
         return _empty_result(plan)
+    planned = _plan_command(trajectory, options)
+    sim = PlaybackSim(planned.start_pose_rad, planned.finger_m, trajectory.arm, on_rows)
     wall0 = time.perf_counter()
-    phases, reason = run_plan(sim, plan, options, progress, on_chunk)
+    # The stream is simulated while its torques are made and checked (SimulationAhead:
+    # nothing of it is used before the checks pass; a refusal drops it).
+    with sim.ahead(planned.command) as ahead:
+        ff, gravity = _feed_forward_ahead(planned, ahead, trajectory.arm)
+        plan = _checked_plan(trajectory, options, planned, ff, gravity, refused=ahead.close)
+        check_collision_free(sim, plan, trajectory, options)
+        phases, reason = run_plan(sim, plan, options, progress, on_chunk, ahead=ahead)
     wall = time.perf_counter() - wall0
     return result_from(sim, plan, phases, reason, wall)
+
+
+FEED_FORWARD_ROWS = 2048
+"""Samples of the stream whose feed-forward is made at once while the simulation ahead
+waits for it (each a Pinocchio call of a few milliseconds that holds the GIL, which the
+native loop's worker needs between its blocks). On one thread: the worker has the other
+core (two threads more would take a third of its speed)."""
+
+
+def _feed_forward_ahead(
+    planned: _PlannedCommand, ahead: SimulationAhead, arm: Arm
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`feed_forward` of the planned stream, each part handed to ``ahead`` as it is
+    made (the same rows: the feed-forward is made sample by sample)."""
+    s = planned.command
+    for first in range(0, len(s.q_rad), FEED_FORWARD_ROWS):
+        part = slice(first, first + FEED_FORWARD_ROWS)
+        ahead.supply(first, motion_feed_forward(s.q_rad[part], s.dq_rad_s[part],
+                                                s.ddq_rad_s2[part], planned.finger_m, arm,
+                                                threads=1))  # fmt: skip
+    return ahead.ff_nm, planned_gravity(s.q_rad, planned.finger_m, arm)
 
 
 def result_from(

@@ -467,26 +467,35 @@ the any-arm motion 0.067 mrad RMS and 0.30 mrad at most; 0.003 and 0.001 rad/s 0
 def feed_forward(
     q: FloatArray, dq: FloatArray, ddq: FloatArray, finger_m: FloatArray, arm: Arm | None = None
 ) -> tuple[FloatArray, FloatArray]:
+    """The feed-forward (:func:`motion_feed_forward`) and the gravity torque
+    (:func:`planned_gravity`) of commanded states (N, dof) each."""
+    return motion_feed_forward(q, dq, ddq, finger_m, arm), planned_gravity(q, finger_m, arm)
+
+
+def motion_feed_forward(
+    q: FloatArray,
+    dq: FloatArray,
+    ddq: FloatArray,
+    finger_m: FloatArray,
+    arm: Arm | None = None,
+    *,
+    threads: int | None = None,
+) -> FloatArray:
     """Inverse dynamics without gravity (Pinocchio RNEA on the model of ``arm``, the
     default arm when None) plus the rotor inertia, the joints' Coulomb friction (see
     :data:`FRICTION_VELOCITY_RAD_S`; none on the Panda) and their viscous damping (the
-    URDF's ``<dynamics damping>`` times the commanded velocity), and the gravity torque (see
-    :data:`GRAVITY_EVERY`), of commanded states (N, dof) each; the held joints
-    (``finger_m``) held still."""
+    URDF's ``<dynamics damping>`` times the commanded velocity), of commanded states
+    (N, dof) each; the held joints (``finger_m``) held still. Sample by sample: a part of
+    a stream gets the rows the whole would. ``threads``: the RNEA's (None: as many as
+    the batch takes, see :data:`~labanrec.robot.kinematics.BATCH_THREADS`)."""
     robot_arm = _arm(arm)
     kin = kinematics(robot_arm)
     held = finger_m if len(finger_m) == len(robot_arm.held_joint_names) else None
-    motion = kin.arm_motion_torque_nm(q, dq, ddq, held)
-    rows = np.arange(0, len(q), GRAVITY_EVERY)
-    if len(q) and rows[-1] != len(q) - 1:
-        rows = np.append(rows, len(q) - 1)
-    sampled = kin.arm_gravity_nm(q[rows], held)
-    if len(rows) < 2:
-        gravity = np.repeat(sampled, len(q), axis=0)
-    else:
-        gravity = CubicSpline.through(rows.astype(np.float64), sampled)(
-            np.arange(len(q), dtype=np.float64), 0
-        )
+    motion = (
+        kin.arm_motion_torque_nm(q, dq, ddq, held)
+        if threads is None
+        else kin.arm_motion_torque_nm(q, dq, ddq, held, threads=threads)
+    )
     ff = motion + scene.ARM_ARMATURE_KG_M2 * ddq
     friction = kin.arm_friction_nm
     if np.any(friction):
@@ -494,7 +503,24 @@ def feed_forward(
     damping = kin.arm_damping_nm_s_rad
     if np.any(damping):
         ff += damping * np.asarray(dq)
-    return ff, gravity
+    return ff
+
+
+def planned_gravity(q: FloatArray, finger_m: FloatArray, arm: Arm | None = None) -> FloatArray:
+    """The gravity torque (N, dof) of commanded configurations (see :data:`GRAVITY_EVERY`),
+    the held joints (``finger_m``) held still."""
+    robot_arm = _arm(arm)
+    kin = kinematics(robot_arm)
+    held = finger_m if len(finger_m) == len(robot_arm.held_joint_names) else None
+    rows = np.arange(0, len(q), GRAVITY_EVERY)
+    if len(q) and rows[-1] != len(q) - 1:
+        rows = np.append(rows, len(q) - 1)
+    sampled = kin.arm_gravity_nm(q[rows], held)
+    if len(rows) < 2:
+        return np.repeat(sampled, len(q), axis=0)
+    return CubicSpline.through(rows.astype(np.float64), sampled)(
+        np.arange(len(q), dtype=np.float64), 0
+    )
 
 
 # ---------------------------------------------------------------- the preflight

@@ -240,12 +240,15 @@ class ArmKinematics:
         dq_rad_s: FloatArray,
         ddq_rad_s2: FloatArray,
         held_q: FloatArray | None = None,
+        *,
+        threads: int = BATCH_THREADS,
     ) -> FloatArray:
         """The arm joints' columns (N, dof) of :meth:`inverse_dynamics_nm` less those of
         :meth:`gravity_nm`, for arm states (N, dof) each, the held joints held still: one
         RNEA pass on the arm-only model with its gravity set to zero (the RNEA is linear
-        in it)."""
-        return self._arm_rnea(held_q, q_rad, dq_rad_s, ddq_rad_s2, gravity=False)
+        in it), on up to ``threads`` threads (the same torques on any number)."""
+        return self._arm_rnea(held_q, q_rad, dq_rad_s, ddq_rad_s2, gravity=False,
+                              threads=threads)  # fmt: skip
 
     @property
     def arm_friction_nm(self) -> FloatArray:
@@ -273,6 +276,7 @@ class ArmKinematics:
         ddq_rad_s2: FloatArray | None = None,
         *,
         gravity: bool = True,
+        threads: int = BATCH_THREADS,
     ) -> FloatArray:
         """The batched RNEA (N, dof) of the arm-only model (:meth:`_arm_model`) at arm
         states (N, dof) each, at rest where no velocity or acceleration is given, without
@@ -297,7 +301,7 @@ class ArmKinematics:
             v[order] = np.asarray(dq_rad_s).T
         if ddq_rad_s2 is not None:
             a[order] = np.asarray(ddq_rad_s2).T
-        return np.ascontiguousarray(self._rnea(q, v, a, model)[:, order])
+        return np.ascontiguousarray(self._rnea(q, v, a, model, threads)[:, order])
 
     def _arm_model(self, held_q: tuple[float, ...] | None) -> tuple[Any, npt.NDArray[Any]]:
         """The model with every joint but the arm's locked (the held ones at ``held_q``,
@@ -316,12 +320,12 @@ class ArmKinematics:
         return self._arm_models[held_q]
 
     def _rnea(self, full_q: FloatArray, full_v: FloatArray, full_a: FloatArray,
-              model: Any = None) -> FloatArray:  # fmt: skip
+              model: Any = None, threads: int = BATCH_THREADS) -> FloatArray:  # fmt: skip
         """Pinocchio's batched RNEA of samples as columns on ``model`` (None: the whole
-        one): (N, nv), a row per sample."""
+        one) on up to ``threads`` threads: (N, nv), a row per sample."""
         pin = self._pin
         model = self.model if model is None else model
-        threads = min(BATCH_THREADS, max(full_q.shape[1], 1))
+        threads = max(1, min(threads, full_q.shape[1]))
         tau = pin.rneaInParallel(threads, pin.ModelPool(model, threads), full_q, full_v,
                                  full_a)  # fmt: skip
         # (nv, N); one sample comes back as a vector
