@@ -1623,6 +1623,7 @@ def replay_trajectory(
     with sim.ahead(planned.command) as ahead:
         ff, gravity = _feed_forward_ahead(planned, ahead, trajectory.arm)
         plan = _checked_plan(trajectory, options, planned, ff, gravity, refused=ahead.close)
+        del planned  # its playback before the moves (the plan keeps the stream's): not run
         check_collision_free(sim, plan, trajectory, options)
         phases, reason = run_plan(sim, plan, options, progress, on_chunk, ahead=ahead)
     wall = time.perf_counter() - wall0
