@@ -967,9 +967,9 @@ class _NativeLoop:
     :data:`BLOCK_STEPS` long and end at each of ``breaks`` (the stream's phases), so a
     phase is consumed as blocks of its own (:meth:`blocks`).
 
-    Iterating yields (first step b, states (k, nstate) after each of steps b..b+k-1,
-    sensor data (k, nsensordata), control rows (k, nu + nv)); leaving the ``with`` block
-    stops the worker.
+    :meth:`blocks` yields (first step b, states (k, nstate) after each of steps
+    b..b+k-1, sensor data (k, nsensordata), control rows (k, nu + nv)); leaving the
+    ``with`` block stops the worker.
     """
 
     def __init__(self, native: rollout.Rollout, model: mujoco.MjModel, data: mujoco.MjData,
@@ -977,7 +977,7 @@ class _NativeLoop:
                  breaks: Sequence[int] = (), ready: int | None = None) -> None:  # fmt: skip
         self._native, self._model, self._data = native, model, data
         self._control, self._state0 = control, state0
-        self._steps = n = steps
+        n = steps
         self._edges = sorted({0, n, *(int(x) for x in breaks if 0 < x < n)})
         # Under self._moved: the control rows made [0, ready), the steps checked
         # [0, taken) and whether the worker is to stop.
@@ -1048,9 +1048,6 @@ class _NativeLoop:
             if expected >= stop:
                 return
 
-    def __iter__(self) -> Iterator[NativeBlock]:
-        return self.blocks(0, self._steps)
-
     def start(self) -> None:
         if not self._started:
             self._started = True
@@ -1087,16 +1084,8 @@ class SimulationAhead:
     begun after the checks gives, bit for bit (tests/test_replay_limits.py).
     """
 
-    def __init__(self, sim: PlaybackSim, stream: CommandStream,
-                 ff_nm: FloatArray | None = None) -> None:  # fmt: skip
-        self.sim, self.stream = sim, stream
-        n = len(stream.q_rad)
-        self.ff_nm = np.empty((n, sim.dof)) if ff_nm is None else ff_nm
-        self.state0 = sim._state()
-        self.control = sim._control_rows(stream.q_rad, stream.dq_rad_s, self.ff_nm)
-        self.loop = _NativeLoop(sim._rollout, sim.model, sim._native_data, n, self.control,
-                                self.state0, breaks=[p.first for p in stream.phases],
-                                ready=None if ff_nm is not None else 0)  # fmt: skip
+    def __init__(self, loop: _NativeLoop, ff_nm: FloatArray, state0: FloatArray) -> None:
+        self.loop, self.ff_nm, self.state0 = loop, ff_nm, state0
 
     def supply(self, first: int, ff_nm: FloatArray) -> None:
         """The feed-forward of samples [first, first + len(ff_nm)): the worker may
@@ -1288,7 +1277,14 @@ class PlaybackSim:
         worker, while its feed-forward is made (``ff_nm`` None: supplied part by part,
         :meth:`SimulationAhead.supply`) and the plan is checked; :func:`run_plan` checks,
         logs and hands out its blocks, phase by phase, once the plan has passed."""
-        return SimulationAhead(self, stream, ff_nm)
+        n = len(stream.q_rad)
+        ff = np.empty((n, self.dof)) if ff_nm is None else ff_nm
+        state0 = self._state()
+        control = self._control_rows(stream.q_rad, stream.dq_rad_s, ff)
+        loop = _NativeLoop(self._rollout, self.model, self._native_data, n, control, state0,
+                           breaks=[p.first for p in stream.phases],
+                           ready=None if ff_nm is not None else 0)  # fmt: skip
+        return SimulationAhead(loop, ff, state0)
 
     def restore(self, state: FloatArray) -> None:
         """The arm back in a state taken before (MuJoCo's full physics state)."""
