@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from labanrec import robot
 from labanrec.io.trajectory import JointTrajectory, load_trajectory, trajectory_from_arrays
 from labanrec.motion.playback import PreflightFailed, ReplayOptions, ReplayPlan, plan_replay
 from labanrec.motion.replay import replay
@@ -253,3 +254,26 @@ def test_a_noisy_log_is_simulated_and_tracked(tmp_path: Path) -> None:
     assert 0 < max(smoothing["deviation_rad"]) <= DEVIATION_TOLERANCE_RAD
     assert smoothing["ee_deviation_mm"] > 0
     assert max(result.tracking["rms_rad"]) < 0.1e-3
+
+
+@pytest.mark.parametrize("rate_hz", [10.0, 20.0, 100.0])
+def test_an_arm_holding_still_is_commanded_still_not_bridged(rate_hz: float) -> None:
+    """A clean log (or one rounded to a few decimals) of an arm at rest repeats its
+    positions exactly for as long as it rests: those repeats are the rest, not stale
+    messages. 4 s at rest, a 1.5 s min-jerk move of joint 1 by 0.6 rad, 4.5 s at rest:
+    the command meets the log at every one of its samples (the rests had been dropped as
+    stale and the spline bulged 217 mrad across them, reported as 0.003 mrad)."""
+    from labanrec.motion.playback import playback_command
+    from labanrec.motion.smoothing import HOLD_MIN_S, cleaned
+
+    t = np.arange(int(10 * rate_hz)) / rate_hz
+    s = np.clip((t - 4.0) / 1.5, 0.0, 1.0)
+    q = np.array(robot.HOME_Q_RAD) + (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None] * np.array(
+        [0.6, 0, 0, 0, 0, 0, 0]
+    )
+    log = trajectory_from_arrays(t, q)
+    assert HOLD_MIN_S <= 4.0 and cleaned(log).stale_dropped == 0
+    command = playback_command(log, ReplayOptions())
+    at = np.minimum(np.round(t / 1e-3).astype(int), len(command.q_rad) - 1)
+    assert np.max(np.abs(command.q_rad[at] - q)) <= DEVIATION_TOLERANCE_RAD
+    assert np.max(np.abs(command.q_rad[: at[int(3.9 * rate_hz)], 0] - q[0, 0])) < 1e-4

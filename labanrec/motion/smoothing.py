@@ -7,7 +7,9 @@ beyond an arm's limits. The one smoothing step, and why it is this one:
 
 0. Cleaning (:func:`cleaned`): a message that repeats the previous one's positions exactly
    is stale (a driver republishing the last state; a real encoder's noise never repeats
-   all seven joints) and is dropped; the messages after it may be late, one message old
+   all seven joints) and is dropped, unless the repeats go on for :data:`HOLD_MIN_S` or
+   longer: that is the arm holding still (a clean or rounded log of a resting arm), and
+   they are kept; the messages after a stale one may be late, one message old
    (the state it waited for, sent when the next was due), and are moved back where the
    positions are smoother so (:func:`late_times`, on the clock chosen next). Then the
    clock: the stamps, or a regular clock they scatter around, whichever the positions are
@@ -137,6 +139,15 @@ CLOCK_WINDOW = 101
 GAP_PERIODS = 4.0
 """A step of more than this many periods is a gap (a recorder that stopped), not jitter:
 the one-tick clock starts again after it, and no clock moves a stamp further."""
+
+HOLD_MIN_S = 0.2
+"""Repeats of a message's positions that go on this long or longer (from the message
+repeated to the last repeat) are the arm holding still and kept, not stale. A driver that
+misses cycles while the arm moves republishes its last state for a cycle or a few (a
+Panda's FCI stops the arm after 20 ms of missed commands); a resting arm in a clean log,
+or in one rounded to a few decimals, repeats it for as long as it rests. Dropped, a rest's
+repeats leave the spline a gap it bulges across (217 mrad over a 4 s rest in a 100 Hz log,
+reported as 0.003 mrad from the kept samples)."""
 
 LATE_RUN = 3
 """At most this many messages after a stale one are looked at as late (see :func:`late_times`)."""
@@ -344,6 +355,18 @@ def late_times(time_s: FloatArray, q_rad: FloatArray, stale: npt.NDArray[np.bool
     return t, tuple(moved)
 
 
+def _holding(time_s: FloatArray, repeat: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    """The repeats (``repeat``: a message with the last one's positions) in runs that go
+    on for :data:`HOLD_MIN_S` or more from the message they repeat: the arm at rest."""
+    edges = np.diff(np.r_[0, repeat.astype(np.int8), 0])
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    held = np.zeros(len(repeat), dtype=bool)
+    for a, b in zip(starts.tolist(), stops.tolist(), strict=True):  # repeats [a, b)
+        if time_s[b - 1] - time_s[a - 1] >= HOLD_MIN_S:
+            held[a:b] = True
+    return held
+
+
 def cleaned(trajectory: JointTrajectory) -> Cleaned:
     """Step 0: stale repeats dropped; the stamps, or the regular clock they scatter
     around when the positions are smoother on it."""
@@ -351,6 +374,7 @@ def cleaned(trajectory: JointTrajectory) -> Cleaned:
     repeat = np.zeros(len(t), dtype=bool)
     repeat[1:] = np.all(q[1:] == q[:-1], axis=1)
     repeat[-1] = False
+    repeat &= ~_holding(t, repeat)
     keep = ~repeat
     jitter: float | None = None
     if len(t) >= 8:
