@@ -155,6 +155,17 @@ def test_a_threshold_no_label_can_rest_on_is_refused(
     assert line.startswith(f"labanrec: error: {table}: ") and error in line, line
 
 
+def test_a_threshold_given_twice_in_a_json_file_is_refused(shy: Path, tmp_path: Path) -> None:
+    """JSON keeps the last of two equal keys, unsaid (0.3 was used, the label flipped, exit
+    1); the thresholds file is refused, naming the key, as expression files are."""
+    table = tmp_path / "th.json"
+    table.write_text('{"sudden_mean_speed_m_s": 0.28, "sudden_mean_speed_m_s": 0.3}')
+    proc = _run(str(shy), "--thresholds", str(table), "--no-write", "--json")
+    assert proc.returncode == 2 and proc.stdout == ""
+    line = _one_line(proc)
+    assert line.startswith(f"labanrec: error: {table}: ") and "given twice" in line, line
+
+
 def _write_joint_file(path: Path, names, q, stamps_ns) -> None:  # type: ignore[no-untyped-def]
     with RecordingWriter(path) as writer:
         writer.write_joint_states("/joint_states", stamps_ns, names, q)

@@ -13,6 +13,7 @@ and their recursion error on deep nesting is turned into the same refusal.
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping
+from typing import Any
 
 METADATA_RECORD_MAX_BYTES = 16 * 1024 * 1024
 """The largest metadata record read (labanrec writes a few kB)."""
@@ -51,3 +52,19 @@ def structure_problem(data: object, *, max_depth: int = MAX_DEPTH,
             return f"holds more than {max_nodes} values"
         stack.extend((child, depth + 1) for child in children)
     return None
+
+
+class DuplicateKey(ValueError):
+    """A key given twice in one table of a file (TOML refuses it itself; ``json`` and
+    PyYAML keep the last, unsaid)."""
+
+
+def unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object (``json.loads(..., object_pairs_hook=unique_keys)``), refusing a key
+    given twice (:class:`DuplicateKey`)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise DuplicateKey(f"key {key!r} given twice")
+        out[key] = value
+    return out

@@ -50,7 +50,13 @@ import numpy as np
 import yaml
 
 from labanrec.errors import ExpressionError, UnknownExpressionError
-from labanrec.io.bounds import EXPRESSION_FILE_MAX_BYTES, MAX_DEPTH, structure_problem
+from labanrec.io.bounds import (
+    EXPRESSION_FILE_MAX_BYTES,
+    MAX_DEPTH,
+    DuplicateKey,
+    structure_problem,
+    unique_keys,
+)
 from labanrec.laban.vocabulary import (
     Directional,
     Flow,
@@ -354,20 +360,6 @@ def expression_from_session(data: Mapping[str, Any]) -> Expression:
     return expression_from_dict(fields)
 
 
-class DuplicateKey(ValueError):
-    """A key given twice in one table of an expression file (TOML refuses it itself)."""
-
-
-def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    """A JSON object, refusing a key given twice (``json`` keeps the last, unsaid)."""
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise DuplicateKey(f"key {key!r} given twice")
-        out[key] = value
-    return out
-
-
 class _UniqueKeyLoader(yaml.SafeLoader):
     """PyYAML's safe loader, refusing a mapping key given twice (it keeps the last)."""
 
@@ -406,7 +398,7 @@ def load_expression_file(path: str | Path) -> Expression:
         elif suffix in (".yaml", ".yml"):
             data = yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader
         elif suffix == ".json":
-            data = json.loads(text, object_pairs_hook=_unique_keys)
+            data = json.loads(text, object_pairs_hook=unique_keys)
         else:
             raise ExpressionError(
                 "expression files must end in .toml, .yaml, .yml or .json", path=path

@@ -60,6 +60,7 @@ from types import MappingProxyType
 from typing import Any
 
 from labanrec.errors import InputError
+from labanrec.io.bounds import unique_keys
 
 
 @dataclass(frozen=True)
@@ -410,7 +411,11 @@ def load_thresholds(path: str | Path, base: Thresholds = DEFAULT_THRESHOLDS) -> 
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
-        data: Any = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+        data: Any = (
+            tomllib.loads(text)
+            if path.suffix.lower() == ".toml"
+            else json.loads(text, object_pairs_hook=unique_keys)
+        )
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"cannot read thresholds: {str(exc).splitlines()[0]}", path=path) from None
     if not isinstance(data, dict):
