@@ -427,6 +427,41 @@ def test_hdf5_dataset_by_key(tmp_path: Path, log: dict[str, Any]) -> None:
 # --------------------------------------------------------------------------- export
 
 
+def test_a_copy_received_later_keeps_the_bag_on_its_stamps(
+    tmp_path: Path, log: dict[str, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A rosbag2 whose receiver stamps the log times 1-15 ms late, one message in it twice
+    (the copy received 50 us after the first): the copy is dropped and counted, and the
+    times stay the header stamps (its repeated stamp had sent the import to the log times,
+    unsaid: 10.8 ms of smoothing instead of 2 ms, an export refused)."""
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    js = store.types["sensor_msgs/msg/JointState"]
+    header, stamp = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    names = [f"panda_joint{i}" for i in range(1, 8)]
+    stamps = 1_700_000_000_000_000_000 + np.round(np.asarray(log["t"]) * 1e9).astype(np.int64)
+    received = np.sort(stamps + np.random.default_rng(0).integers(1_000_000, 15_000_000,
+                                                                  len(stamps)))  # fmt: skip
+    rows = [*range(101), 100, *range(101, len(stamps))]
+    bag = tmp_path / "twice"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection("/joint_states", js.__msgtype__, typestore=store)
+        for k, i in enumerate(rows):
+            ns = int(stamps[i])
+            msg = js(header=header(stamp=stamp(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=""),
+                     name=names, position=np.asarray(log["q"][i], dtype=np.float64),
+                     velocity=np.zeros(0), effort=np.zeros(0))  # fmt: skip
+            at = int(received[i]) + (50_000 if k == 101 else 0)
+            writer.write(conn, at, store.serialize_cdr(msg, js.__msgtype__))
+    out = tmp_path / "take.mcap"
+    assert main(["import", str(bag), "-o", str(out)]) == 0
+    assert f"wrote {out} (dropped: 1 recorded twice)" in capsys.readouterr().out
+    meta = mcapfile.read_metadata(out)["labanrec.import"]
+    assert meta["time_source"] == "header.stamp" and meta["dropped_duplicates"] == 1
+    imported = _imported(out)
+    np.testing.assert_array_equal(imported.q_rad, log["q"])
+    np.testing.assert_allclose(imported.time_s, (stamps - stamps[0]) / 1e9, atol=NS)
+
+
 def _fields(name: str) -> list[str]:
     store = get_typestore(Stores.ROS2_HUMBLE)
     return [field for field, _ in store.fielddefs[name][1]]

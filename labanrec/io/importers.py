@@ -313,9 +313,11 @@ def _checked(
     t0_ns: int | None = None,
     name: str = "",
     finger_from: str | None = None,
+    numbers: npt.NDArray[np.intp] | None = None,
 ) -> Episode:
     """An :class:`Episode` of ``robot`` once the samples are checked (one-line errors naming
-    the file)."""
+    the file and the source's sample number: ``numbers``, each sample's, where some were
+    dropped before)."""
     label = f"{where}: " if where else ""
     t = np.asarray(time_s, dtype=np.float64).reshape(-1)
     arm = np.asarray(q, dtype=np.float64)
@@ -348,6 +350,8 @@ def _checked(
     keep[np.flatnonzero(keep)[twice]] = False
     duplicates = int(twice.sum())
     source_rows = np.flatnonzero(keep)  # each sample's index in the source, for errors
+    if numbers is not None:
+        source_rows = numbers[source_rows]
     if not keep.all():
         t, arm = t[keep], arm[keep]
         dq, fingers = _kept_rows(dq, keep), _kept_rows(fingers, keep)
@@ -677,6 +681,16 @@ def _joint_episode(
     joints from ``held`` (interpolated to the arm's times, held at the first and last
     value beyond its own) where the arm's messages do not carry them."""
     robot, arm, fingers = arm_columns(batch, joints, robot, topic, path)
+    # A message recorded twice (its stamp and its positions again: a bag that took it from
+    # two subscriptions) is one sample, dropped before the stamps are judged: its repeated
+    # stamp would read as a clock that goes back and put the log on its log times.
+    copies = _copies(batch.stamps_ns, batch.position)
+    numbers = np.flatnonzero(~copies)  # each message's number in the source
+    if copies.any():
+        kept = ~copies
+        batch = replace(batch, stamps_ns=batch.stamps_ns[kept], position=batch.position[kept],
+                        velocity=batch.velocity[kept], effort=batch.effort[kept])  # fmt: skip
+        log_ns = log_ns[kept]
     # messages that arrived out of their sampling order put back in it, as the stages do
     order, t_ns, source = message_times_ns(batch.stamps_ns, log_ns)
     reordered = 0
@@ -685,6 +699,7 @@ def _joint_episode(
         batch = replace(batch, stamps_ns=batch.stamps_ns[order], position=batch.position[order],
                         velocity=batch.velocity[order], effort=batch.effort[order])  # fmt: skip
         log_ns = log_ns[order]
+        numbers = numbers[order]
     t0 = int(t_ns[0]) if len(t_ns) else 0
     velocity = batch.velocity[:, arm] if batch.velocity.shape[1] else None
     finger = batch.position[:, fingers] if fingers else None
@@ -697,9 +712,21 @@ def _joint_episode(
     episode = _checked(
         path, topic, (t_ns - t0) / 1e9, batch.position[:, arm], velocity, finger, robot=robot,
         names=[batch.names[i] for i in arm], time_source=source, t0_ns=t0,
-        finger_from=finger_from,
+        finger_from=finger_from, numbers=numbers,
     )  # fmt: skip
-    return replace(episode, reordered=reordered) if reordered else episode
+    dropped = episode.dropped_duplicates + int(copies.sum())
+    return replace(episode, reordered=reordered, dropped_duplicates=dropped)
+
+
+def _copies(stamps_ns: npt.NDArray[np.int64], position: FloatArray) -> npt.NDArray[np.bool_]:
+    """The messages (in log order) that repeat an earlier one's header stamp (a set one)
+    and its positions: copies of it."""
+    order = np.argsort(stamps_ns, kind="stable")
+    s, p = stamps_ns[order], position[order]
+    same = np.r_[False, (np.diff(s) == 0) & (s[1:] > 0) & np.all(p[1:] == p[:-1], axis=1)]
+    copies = np.zeros(len(stamps_ns), dtype=bool)
+    copies[order[same]] = True
+    return copies
 
 
 def _concat(path: Path, topic: str, parts: list[cdr.JointStateBatch]) -> cdr.JointStateBatch:
