@@ -18,7 +18,12 @@ from labanrec.io.trajectory import load_trajectory, trajectory_from_arrays
 from labanrec.laban.annotate import FEATURES, annotate, checked, expected_labels
 from labanrec.laban.descriptors import kinematics
 from labanrec.laban.expressions import BUILTIN_EXPRESSIONS, load_expression_file
-from labanrec.laban.hand_noise import TREMOR_RMS_M, with_hand_noise
+from labanrec.laban.hand_noise import (
+    SENSOR_NOISE_RAD,
+    TREMOR_RMS_M,
+    hand_tremor_rad,
+    with_hand_noise,
+)
 from labanrec.motion.stream import limit_shares
 from labanrec.sim.checks import check_recording
 from labanrec.sim.teaching import TEACHING_TABLE, plan_hand
@@ -151,6 +156,25 @@ def test_a_human_hands_tremor_changes_no_label(name: str) -> None:
     moved = np.linalg.norm(shaky_kin.position_m - clean_kin.position_m, axis=1)
     assert float(np.sqrt(np.mean(moved**2))) >= TREMOR_RMS_M
     assert annotate((t, shaky)).label_values() == reference
+
+
+@pytest.mark.parametrize("name", ["shy", "spoke-like-hesitant"])
+@pytest.mark.parametrize("frequency_hz", [6.0, 8.0, None])
+def test_a_tremor_of_the_hand_itself_changes_no_label(name: str, frequency_hz: float | None
+                                                      ) -> None:  # fmt: skip
+    """The hand itself shaking, TREMOR_RMS_M along each axis (one sinusoid at 6 or 8 Hz,
+    the bottom of the tremor band, or a 6-12 Hz band), the joints following it, plus
+    joint noise: the rests are still found and every label stays (at 6-8 Hz the tremor
+    outran the stop speed: shy read as two movements and Free, spoke-like-hesitant as one
+    movement, Indirect and Free)."""
+    trajectory = load_trajectory(RECORDINGS / f"{name}.mcap")
+    reference = annotate(RECORDINGS / f"{name}.mcap").label_values()
+    t, q = trajectory.time_s, trajectory.q_rad.copy()
+    q[:, :7] += hand_tremor_rad(t, q, frequency_hz=frequency_hz, seed=3)
+    q[:, :7] += np.random.default_rng(4).normal(0.0, SENSOR_NOISE_RAD, (len(t), 7))
+    shaky = annotate((t, q))
+    assert shaky.label_values() == reference
+    assert len(shaky.movements) == len(annotate((t, trajectory.q_rad)).movements)
 
 
 @pytest.mark.parametrize("steps", [0, 2])

@@ -58,6 +58,9 @@ class Kinematics:
             Savitzky-Golay, 0.15 s), for path lengths: sample noise and tremor would
             otherwise add length.
         velocity_m_s: (N, 3).
+        rest_speed_m_s: The speed (N,) of the positions low-passed at
+            :data:`REST_BAND_HZ`, which a hand's tremor does not reach: where rests are
+            looked for.
         acceleration_m_s2: (N, 3).
         jerk_m_s3: (N, 3).
         tool_axis: Unit tool axis (end-effector z) (N, 3).
@@ -80,6 +83,7 @@ class Kinematics:
     position_m: FloatArray
     smooth_position_m: FloatArray
     velocity_m_s: FloatArray
+    rest_speed_m_s: FloatArray
     acceleration_m_s2: FloatArray
     jerk_m_s3: FloatArray
     tool_axis: FloatArray
@@ -131,6 +135,15 @@ in biomechanics (Winter, Biomechanics and Motor Control of Human Movement, 4th e
 ch. 3). Lower cut-offs smooth away the via points of quick Free movements (0.2 s
 strokes). The posture descriptors use the unfiltered samples."""
 
+REST_BAND_HZ = 3.0
+"""Rests (the stops between movements, :func:`labanrec.laban.segmentation.stop_speed`)
+are looked for on the path low-passed here (the same filter): a hand's tremor at the
+bottom of its band (6 Hz, Lakie et al. 2015) keeps 1/17 of its speed there, 1/4 at
+:data:`MOVEMENT_BAND_HZ`. Measured: a 0.5 mm RMS per axis tremor at 6-8 Hz (the size
+:mod:`labanrec.laban.hand_noise` documents) moved faster than the stop speed (15 mm/s)
+at the 6 Hz band and merged movements across their rests; a rest is at least 0.3 s
+(the stop's minimum duration), far longer than this filter's smear (about 0.05 s)."""
+
 
 def _low_pass(x: FloatArray, cutoff_hz: float, rate_hz: float) -> FloatArray:
     """Zero-phase 2nd-order Butterworth low-pass (applied forwards and backwards)."""
@@ -179,11 +192,13 @@ def kinematics(trajectory: JointTrajectory, rate_hz: float = FEATURE_RATE_HZ) ->
     )
     dt = 1.0 / rate_hz
     voluntary = _low_pass(position, MOVEMENT_BAND_HZ, rate_hz)
+    resting = _low_pass(position, REST_BAND_HZ, rate_hz)
     return Kinematics(
         time_s=uniform.time_s,
         position_m=position,
         smooth_position_m=_savgol(voluntary, 0.15, 3, 0, dt),
         velocity_m_s=_savgol(voluntary, 0.11, 3, 1, dt),
+        rest_speed_m_s=np.linalg.norm(_savgol(resting, 0.11, 3, 1, dt), axis=1),
         acceleration_m_s2=_savgol(voluntary, 0.21, 3, 2, dt),
         jerk_m_s3=_savgol(voluntary, 0.31, 4, 3, dt),
         tool_axis=axis,

@@ -25,6 +25,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from labanrec.robot.arm import Arm
+from labanrec.robot.model import kinematics
+
 FloatArray = npt.NDArray[np.floating[Any]]
 
 TREMOR_RMS_M = 0.0005
@@ -80,3 +83,44 @@ def with_hand_noise(
     arm += tremor_rad(time_s, rms_m=rms_m, joints=arm.shape[1], seed=seed)
     arm += np.random.default_rng(seed + 1).normal(0.0, noise_rad, arm.shape)
     return q
+
+
+def hand_tremor_rad(
+    time_s: npt.ArrayLike,
+    q_rad: npt.ArrayLike,
+    *,
+    rms_m: float = TREMOR_RMS_M,
+    band_hz: tuple[float, float] = TREMOR_BAND_HZ,
+    frequency_hz: float | None = None,
+    seed: int = 0,
+    arm: Arm | None = None,
+) -> FloatArray:
+    """A tremor of the hand itself, in joint angles (N, dof): the end effector displaced
+    along each base axis by ``rms_m`` RMS (a sum of sinusoids in ``band_hz``, or one at
+    ``frequency_hz``), mapped to the joints through the position Jacobian's
+    pseudo-inverse at each sample (the hand moves; the arm follows it; the Jacobian by
+    central differences of the batched forward kinematics, 1e-6 rad)."""
+    t = np.asarray(time_s, dtype=np.float64)
+    q = np.asarray(q_rad, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    displacement = np.zeros((len(t), 3))
+    for axis in range(3):
+        if frequency_hz is not None:
+            signal = np.sin(2 * np.pi * frequency_hz * t + rng.uniform(0.0, 2 * np.pi))
+        else:
+            frequency = rng.uniform(band_hz[0], band_hz[1], 24)
+            phase = rng.uniform(0.0, 2 * np.pi, 24)
+            signal = np.sin(2 * np.pi * np.outer(t, frequency) + phase) @ rng.rayleigh(1.0, 24)
+        rms = float(np.sqrt(np.mean(signal**2)))
+        displacement[:, axis] = signal / rms * rms_m if rms > 0 else 0.0
+    kin = kinematics(arm)
+    dof = kin.arm.dof
+    arm_q = q[:, :dof]
+    step = 1e-6
+    jacobian = np.empty((len(t), 3, dof))
+    for j in range(dof):
+        nudge = np.zeros(dof)
+        nudge[j] = step
+        jacobian[:, :, j] = (kin.ee_positions(arm_q + nudge) - kin.ee_positions(arm_q - nudge)
+                             ) / (2 * step)  # fmt: skip
+    return np.einsum("nij,nj->ni", np.linalg.pinv(jacobian), displacement)

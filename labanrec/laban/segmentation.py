@@ -97,7 +97,7 @@ belongs to the rest there, not to the movement."""
 
 
 def _trim(kin: Kinematics, start: int, end: int, limit: float) -> tuple[int, int]:
-    moving = np.flatnonzero(kin.speed_m_s[start : end + 1] > limit)
+    moving = np.flatnonzero(kin.rest_speed_m_s[start : end + 1] > limit)
     if len(moving) == 0:
         return start, end
     a, b = start + int(moving[0]), start + int(moving[-1])
@@ -219,7 +219,7 @@ def movements_between_stops(kin: Kinematics, th: Thresholds) -> list[tuple[int, 
     """Movements between stops (speed under :func:`stop_speed` for long enough)."""
     limit = stop_speed(kin, th)
     min_len = max(int(round(th.stop_min_duration_s / kin.dt_s)), 1)
-    moving = kin.speed_m_s > limit
+    moving = kin.rest_speed_m_s > limit  # on the path a hand's tremor does not reach
     # Short dips under the limit are not stops: fill them.
     for a, b in _runs(~moving):
         if b - a + 1 < min_len and a > 0 and b < len(moving) - 1:
