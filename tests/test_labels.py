@@ -135,10 +135,27 @@ def test_a_value_at_its_threshold_is_uncertain() -> None:
 @pytest.mark.parametrize(("form", "u"), [("wall-like", 0.60), ("pin-like", 0.76)])
 def test_shape_form_is_the_posture_not_the_height(tmp_path: Path, form: str, u: float) -> None:
     """A Wall-like form with low waypoints and a Pin-like one with high waypoints, made
-    from expression files, keep their forms (and pass their checks)."""
-    annotation = annotate(_record(_form_file(tmp_path, "form", form, u)))
+    from expression files, keep their forms (and pass their checks: the take's own, the
+    form held, and annotate's)."""
+    take = _record(_form_file(tmp_path, "form", form, u))
+    report = check_recording(take)
+    assert report.violations == [] and report.form == form and report.form_share >= 0.9
+    annotation = annotate(take)
     assert annotation.labels["shape_form"].value == form
     assert annotation.passed, [str(v) for v in annotation.violations]
+
+
+@pytest.mark.parametrize(("u", "fails"), [(0.30, "wall-like not held: the posture reads "
+                                                  "pin-like"),
+                                          (0.45, "wall-like held ")])  # fmt: skip
+def test_a_take_whose_form_cannot_hold_its_waypoints_fails_its_check(
+    tmp_path: Path, u: float, fails: str
+) -> None:
+    """Wall-like waypoints too low for the arm to stay stretched upwards: the take's
+    posture reads Pin-like (u = 0.3), or holds Wall-like for only part of the take
+    (u = 0.45); its check fails saying so (the takes had passed it, labelled Pin-like)."""
+    report = check_recording(_record(_form_file(tmp_path, "low", "wall-like", u)))
+    assert any(fails in v for v in report.violations), report.violations
 
 
 @pytest.mark.parametrize("name", ["happy", "sad", "angry", "shy", "spoke-like-hesitant",

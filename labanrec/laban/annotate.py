@@ -485,6 +485,13 @@ def _shape_form_label(kin: D.Kinematics, th: Thresholds) -> tuple[Label, dict[st
     return label, shares
 
 
+def posture_form(trajectory: JointTrajectory, thresholds: Thresholds = DEFAULT_THRESHOLDS
+                 ) -> Label:  # fmt: skip
+    """The Shape Form label of a trajectory's posture alone (as :func:`annotate` measures
+    it; its details hold the share of samples showing the form)."""
+    return _shape_form_label(D.kinematics(trajectory), thresholds)[0]
+
+
 def _retreat_labels(reports: tuple[MovementReport, ...], th: Thresholds) -> tuple[Label, Label]:
     """Shape Quality from the retreats per movement; the Directional mode, when Retreating,
     from the retreats' median straightness (else "none", with the Shape Quality margin)."""

@@ -21,7 +21,10 @@ import numpy as np
 from labanrec import robot
 from labanrec.errors import RecordingFormatError
 from labanrec.io import mcapfile
+from labanrec.io.trajectory import trajectory_from_arrays
+from labanrec.laban.annotate import posture_form
 from labanrec.laban.segmentation import waypoint_approaches
+from labanrec.laban.thresholds import DEFAULT_THRESHOLDS
 from labanrec.robot.arm import Arm
 from labanrec.robot.arms import BUILTIN_ARMS, builtin_arm
 from labanrec.robot.workspace import LINE_ORDER
@@ -50,6 +53,10 @@ class TeachingReport:
         strong: The take's expression has Strong Weight (the last joint held still).
         contact: The first contact of the robot at a recorded sample ("" when none).
         contact_s: When it happened (None when none).
+        form: The Shape Form the take's expression asks for ("" when it does not say).
+        form_read: The form its posture reads, as annotate labels it, and why (the
+            descriptor, its value and threshold).
+        form_share: The share of samples whose posture shows the asked form.
     """
 
     path: Path
@@ -62,6 +69,9 @@ class TeachingReport:
     strong: bool = True
     contact: str = ""
     contact_s: float | None = None
+    form: str = ""
+    form_read: tuple[str, str] = ("", "")
+    form_share: float = 1.0
 
     @property
     def in_order(self) -> bool:
@@ -86,6 +96,13 @@ class TeachingReport:
             out.append(f"velocity limit exceeded ({self.velocity_ratio:.2f} of the limit)")
         if self.contact:
             out.append(f"{self.contact} at {self.contact_s:.2f} s (a replay refuses it)")
+        held = DEFAULT_THRESHOLDS.static_min_form_share
+        if self.form and self.form_read[0] != self.form:
+            out.append(f"Shape Form {self.form} not held: the posture reads {self.form_read[0]} "
+                       f"({self.form_read[1]}); the form cannot hold these waypoints")  # fmt: skip
+        elif self.form and self.form_share < held:
+            out.append(f"Shape Form {self.form} held {self.form_share:.0%} of the take "
+                       f"(a held form: {held:.0%})")  # fmt: skip
         return out
 
 
@@ -131,6 +148,13 @@ def check_recording(path: str | Path, arm: Arm | None = None) -> TeachingReport:
     dq = batch.velocity[:, index] if batch.velocity.shape[1] else np.gradient(q, t_s, axis=0)
     velocity_ratio = float(np.max(np.abs(dq) / limits.dq_max_rad_s))
     contact = _first_contact(arm, q, _held_positions(arm, batch.names, batch.position))
+    form = _form_of(session)
+    form_read, form_share = ("", ""), 1.0
+    if form:
+        read = posture_form(trajectory_from_arrays(t_s, q, arm=arm))
+        why = f"{read.descriptor}: {read.measured:.1f}, threshold {read.threshold:g}"
+        form_read = (str(read.value), why)
+        form_share = float(read.details["share"]) if read.value == form else 0.0
     return TeachingReport(
         path=path,
         duration_s=float(t_s[-1]),
@@ -142,6 +166,9 @@ def check_recording(path: str | Path, arm: Arm | None = None) -> TeachingReport:
         strong=_weight_of(session) != "light",
         contact="" if contact is None else contact[1],
         contact_s=None if contact is None else float(t_s[contact[0]]),
+        form=form,
+        form_read=form_read,
+        form_share=form_share,
     )
 
 
@@ -161,6 +188,14 @@ def _first_contact(arm: Arm, q_rad: np.ndarray, held_m: np.ndarray) -> tuple[int
     model = scene.build_spec([], arm=arm, lines=[], teaching_hand=False).compile()
     ids = scene.scene_ids(model, arm)
     return scene.first_contact(model, mujoco.MjData(model), ids, q_rad, held_m)
+
+
+def _form_of(session: dict[str, object]) -> str:
+    """The Shape Form of the session's expression ("" when it does not say)."""
+    expression = session.get("expression")
+    shape = expression.get("shape") if isinstance(expression, dict) else None
+    form = shape.get("form") if isinstance(shape, dict) else None
+    return str(form) if isinstance(form, str) else ""
 
 
 def _weight_of(session: dict[str, object]) -> str:
