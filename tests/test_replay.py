@@ -346,6 +346,26 @@ def test_slow_log_is_interpolated_smoothly(tmp_path: Path) -> None:
     assert max(result.command["smoothing"]["deviation_rad"]) < 5e-3
 
 
+def test_the_end_effector_tracking_maximum_is_the_largest_of_the_playback() -> None:
+    """The end effector's tracking error is looked at about 2000 instants spread over the
+    playback and where the joints' errors are largest: its maximum is the one over every
+    playback row (computed here in full), its RMS within a tenth of the full one."""
+    from labanrec.io.trajectory import load_trajectory
+    from labanrec.motion.playback import replay_trajectory
+    from labanrec.robot.model import kinematics
+
+    result = replay_trajectory(load_trajectory(RECORDINGS / "sad.mcap"), ReplayOptions())
+    (play,) = [p for p in result.phases if p.name == "playback"]
+    rows = slice(int(round(play.start_s / 1e-3)), int(round(play.end_s / 1e-3)))
+    kin = kinematics()
+    off_m = kin.ee_positions(result.q_rad[rows, :7]) - kin.ee_positions(result.q_cmd_rad[rows])
+    error_mm = 1000 * np.linalg.norm(off_m, axis=1)
+    assert len(error_mm) > 2000
+    assert result.tracking["ee_max_mm"] == pytest.approx(float(np.max(error_mm)), rel=1e-9)
+    full_rms = float(np.sqrt(np.mean(error_mm**2)))
+    assert result.tracking["ee_rms_mm"] == pytest.approx(full_rms, rel=0.1)
+
+
 def test_options(tmp_path: Path) -> None:
     """--start-offset/--until cut the log, --rate stretches it, --loop repeats it."""
     full = replay(RECORDINGS / "angry.mcap", None, ReplayOptions())

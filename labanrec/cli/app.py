@@ -661,10 +661,10 @@ def replay(
     if result.tracking:
         rms = " ".join(f"{v * 1000:.3f}" for v in result.tracking["rms_rad"])
         peak = " ".join(f"{v * 1000:.3f}" for v in result.tracking["max_rad"])
-        click.echo(f"  tracking error RMS (mrad): {rms}")
-        click.echo(f"  tracking error max (mrad): {peak}")
+        click.echo(f"  tracking error over the playback, RMS (mrad): {rms}")
+        click.echo(f"  tracking error over the playback, max (mrad): {peak}")
         click.echo(
-            f"  end effector: RMS {result.tracking['ee_rms_mm']:.3f} mm, "
+            f"  end effector over the playback: RMS {result.tracking['ee_rms_mm']:.3f} mm, "
             f"max {result.tracking['ee_max_mm']:.3f} mm"
         )
     # The simulation's pace, and the whole replay's (read, plan, preflight, run, write).

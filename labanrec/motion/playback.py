@@ -882,23 +882,32 @@ def tracking_error(
 ) -> dict[str, Any]:
     """RMS and maximum tracking error per joint (rad) and at the end effector (mm), between
     the measured and the commanded state of the same instants (of ``arm``, the default
-    arm when None)."""
+    arm when None), over the rows of ``mask`` (the playback). The joints' at every row;
+    the end effector's RMS at about 2000 instants spread evenly (its forward kinematics
+    at every row would cost a long replay a second), its maximum over those and the
+    :data:`EE_WORST_ROWS` rows of the largest joint errors."""
     rows = np.flatnonzero(mask)
     if not len(rows):
         return {}
     dof = q_cmd_rad.shape[1]
     error = q_rad[rows, :dof] - q_cmd_rad[rows]
     kin = kinematics(arm)
-    picked = rows[:: max(len(rows) // 2000, 1)]  # the end effector at about 2000 instants
-    ee = kin.ee_positions(q_rad[picked, :dof])
-    ee_cmd = kin.ee_positions(q_cmd_rad[picked])
-    ee_error_mm = np.linalg.norm(ee - ee_cmd, axis=1) * 1000.0
+    spread = rows[:: max(len(rows) // 2000, 1)]
+    worst = rows[np.argsort(np.max(np.abs(error), axis=1))[-EE_WORST_ROWS:]]
+    picked = np.concatenate([spread, worst])
+    ee_m = kin.ee_positions(q_rad[picked, :dof]) - kin.ee_positions(q_cmd_rad[picked])
+    ee_error_mm = np.linalg.norm(ee_m, axis=1) * 1000.0
     return {
         "rms_rad": np.sqrt(np.mean(error**2, axis=0)).tolist(),
         "max_rad": np.max(np.abs(error), axis=0).tolist(),
-        "ee_rms_mm": float(np.sqrt(np.mean(ee_error_mm**2))),
+        "ee_rms_mm": float(np.sqrt(np.mean(ee_error_mm[: len(spread)] ** 2))),
         "ee_max_mm": float(np.max(ee_error_mm)),
     }
+
+
+EE_WORST_ROWS = 500
+"""Rows of the largest joint tracking errors at which the end effector's is looked at too
+(:func:`tracking_error`)."""
 
 
 # ---------------------------------------------------------------- simulation
