@@ -226,17 +226,36 @@ def test_the_planned_gravity_is_the_rnea_of_every_sample_to_a_milli_newton_metre
     np.testing.assert_allclose(one_gravity, exact[:1], rtol=0, atol=1e-11)
 
 
-def test_a_move_to_a_pose_at_the_limits_ends_on_them_not_past(tmp_path: Path) -> None:
-    """From a pose at the position limits (--from-pose), back to it (--return-home): the
-    Ruckig moves land on the limits give or take 1e-14 rad, and that is set onto them; the
-    logged command stays inside them exactly, as the robot's controller judges it (it
-    ended 1.5e-14 rad past joint 4's, and the independent check found it outside)."""
+def test_a_start_pose_at_the_limits_is_refused_and_one_with_room_stays_inside(
+    tmp_path: Path,
+) -> None:
+    """A --from-pose on the position limits is refused, naming the joint and the room it
+    needs (with --return-home the arm, brought to rest there, overshot joint 1's limit by
+    0.1 mrad: the measured state left the limits, exit 0). A pose with that room, and back
+    to it: the logged command and the measured joint states stay inside the limits, and
+    the Ruckig moves land on the pose (a value past a limit by rounding, 1e-14 rad, is set
+    onto it: onto_position_limits)."""
+    from labanrec.errors import InputError
+    from labanrec.io import mcapfile
+    from labanrec.motion.stream import LIMIT_EPS, onto_position_limits
+
     lim = robot.PANDA_LIMITS
-    pose = tuple(float(v) for v in lim.q_max_rad)
-    out = tmp_path / "at_limits.mcap"
+    with pytest.raises(InputError, match=r"--from-pose puts panda_joint1 0\.0000 rad from its"):
+        replay(RECORDINGS / "angry.mcap", tmp_path / "x.mcap",
+               ReplayOptions(from_pose_rad=tuple(map(float, lim.q_max_rad)), until_s=0.5,
+                             return_home=True))  # fmt: skip
+    assert not list(tmp_path.iterdir())
+    pose = tuple(float(v) for v in lim.q_max_rad - playback.START_POSE_ROOM_RAD)
+    out = tmp_path / "near_limits.mcap"
     replay(RECORDINGS / "angry.mcap", out, ReplayOptions(from_pose_rad=pose, until_s=0.5,
                                                          return_home=True))  # fmt: skip
     q = logged_command(out)
     assert np.all(q >= lim.q_min_rad) and np.all(q <= lim.q_max_rad)
     np.testing.assert_allclose(q[[0, -1]], [pose, pose], rtol=0, atol=1e-12)
     assert_within_limits(q)
+    _, measured = mcapfile.read_joint_states(out)
+    assert np.all(measured.position[:, :7] <= lim.q_max_rad)
+    assert np.all(measured.position[:, :7] >= lim.q_min_rad)
+    past = np.array([lim.q_max_rad + 1e-14, lim.q_max_rad + 2 * LIMIT_EPS])
+    onto = onto_position_limits(past.copy(), lim)
+    assert np.array_equal(onto[0], lim.q_max_rad) and np.array_equal(onto[1], past[1])

@@ -523,7 +523,7 @@ def retime(
 @click.option(
     "--from-pose",
     help="Comma-separated joint angles (rad), one per arm joint, to start from (default: "
-    "the arm's home pose).",
+    "the arm's home pose), each at least 0.001 rad inside its limits.",
 )
 @click.option(
     "--start-speed",

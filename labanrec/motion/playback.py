@@ -76,6 +76,7 @@ from labanrec.motion.smoothing import (
     smooth_window,
 )
 from labanrec.motion.stream import (
+    LIMIT_EPS,
     PLAN_SHARE,
     CommandStream,
     Preflight,
@@ -164,6 +165,12 @@ states and sensors take 30 MB on the Panda (nothing is held once the checks keep
 
 STOP_CHECK_STEPS = 5
 """The tracking error is checked every this many control periods (torques every one)."""
+
+START_POSE_ROOM_RAD = 1e-3
+"""How far inside its position limits each joint of a ``--from-pose`` must be: the arm
+brought to rest there (the move to start, ``--return-home``) overshoots the command by
+its tracking error, 0.1 mrad past a limit the pose sat on (the measured joint state
+then left the limits, which ``labanrec doctor`` reports); ten times that."""
 
 MOVE_TOLERANCE_RAD = 0.5
 """The tracking error that stops a move between phases."""
@@ -646,6 +653,15 @@ def _plan_command(trajectory: JointTrajectory, options: ReplayOptions) -> _Plann
                          f"got {start_pose.size}")  # fmt: skip
     if not check_within_position_limits(start_pose[None, :], limits=arm.limits):
         raise InputError(f"--from-pose is outside the position limits of {arm.name}")
+    lim = arm.limits
+    room = np.minimum(start_pose - lim.q_min_rad, lim.q_max_rad - start_pose)
+    if options.from_pose_rad is not None and np.min(room) < START_POSE_ROOM_RAD - LIMIT_EPS:
+        j = int(np.argmin(room))
+        raise InputError(
+            f"--from-pose puts {arm.joint_names[j]} {room[j]:.4f} rad from its limit; a start "
+            f"pose needs {START_POSE_ROOM_RAD:g} rad of room (the arm stopping there "
+            "overshoots the command by its tracking error, past the limit)"
+        )
     playback = playback_command(trajectory, options)
     stream = plan_stream(playback, start_pose, loops=options.loops,
                          return_home=options.return_home, share=options.start_speed,
