@@ -283,6 +283,28 @@ def test_requests_longer_than_the_retimer_plans_and_logs_too_short_are_refused(
     assert not out.exists()
 
 
+def test_a_refused_speed_names_the_largest_found_feasible_beside_one_that_is_not() -> None:
+    """--speed 100 on shy: the message names a feasible --speed within about 1 % of one it
+    found refused, and both are what they say (it named 1.144 for a log that retimed at
+    1.3: the estimate from the refused request's slowest movement, said to be the
+    largest)."""
+    import re
+
+    trajectory = load_trajectory(RECORDINGS / "shy.mcap")
+    from labanrec.motion.time_law import retime_trajectory
+
+    with pytest.raises(InfeasibleRequest) as refused:
+        retime_trajectory(trajectory, RetimeRequest(speed=100.0))
+    found = re.search(r"--speed ([\d.]+) is feasible, ([\d.]+) is not", str(refused.value))
+    assert found, str(refused.value)
+    good, bad = float(found.group(1)), float(found.group(2))
+    assert good < bad <= 1.015 * good + 0.001
+    assert refused.value.largest_speed == good
+    retime_trajectory(trajectory, RetimeRequest(speed=good))
+    with pytest.raises(InfeasibleRequest):
+        retime_trajectory(trajectory, RetimeRequest(speed=bad))
+
+
 def test_more_free_waypoints_than_can_be_told_apart_are_refused() -> None:
     """--flow free --waypoints 50 said '(free, 50 waypoints)' a movement and read Bound, 2
     a movement, exit 0; above 100 the count was changed unsaid. At most 5 are taken."""

@@ -1305,10 +1305,71 @@ def retime_trajectory(
 
     Raises:
         InfeasibleRequest: the request needs more than the limits allow; the message
-            names the shortest feasible duration.
+            names the shortest feasible duration (for a ``--speed``, the largest found).
         InputError: a bad request (unknown movement, nothing to do).
     """
+    return _retimed(trajectory, request, waypoints_m, waypoint_names, progress, search=True)
 
+
+SPEED_SEARCH_PLANS = 8
+"""Plans a refused ``--speed`` may take to find the largest feasible one (a bisection
+between the estimate from its slowest movement, which keeps every boundary velocity the
+refused request had and so is low, and the refused speed), for a log of at most
+:data:`SPEED_SEARCH_MAX_S`."""
+
+SPEED_SEARCH_MAX_S = 30.0
+"""A longer log's refused ``--speed`` names the estimate, checked, unsearched (each plan
+of a log takes about a tenth of its length here, a refused one up to ten times that)."""
+
+
+def _largest_speed(trajectory: JointTrajectory, request: RetimeRequest, estimate: float,
+                   waypoints_m: FloatArray | None, waypoint_names: list[str] | None,
+                   search: bool) -> tuple[float, float] | None:  # fmt: skip
+    """(the largest ``--speed`` found feasible, the smallest found not) below the refused
+    ``request.speed``: the estimate checked (None: it fails too), then, when ``search``,
+    twice it, and bisected in thousandths between the two."""
+
+    def feasible(speed: float) -> bool:
+        try:
+            _retimed(trajectory, replace(request, speed=speed), waypoints_m, waypoint_names,
+                     None, search=False)  # fmt: skip
+        except InfeasibleRequest:
+            return False
+        return True
+
+    low, high = math.floor(estimate * 1000) / 1000, float(request.speed or 0.0)
+    if low <= 0 or not feasible(low):
+        return None
+    if not search:
+        return low, high
+    double = math.floor(2 * low * 1000) / 1000
+    if double < high:
+        if feasible(double):
+            low = double
+        else:
+            high = double
+    for _ in range(SPEED_SEARCH_PLANS - 1):
+        mid = math.floor((low + high) / 2 * 1000) / 1000
+        if mid <= low or mid >= high:
+            break
+        if feasible(mid):
+            low = mid
+        else:
+            high = mid
+    return low, high
+
+
+def _retimed(
+    trajectory: JointTrajectory,
+    request: RetimeRequest,
+    waypoints_m: FloatArray | None,
+    waypoint_names: list[str] | None,
+    progress: Progress | None,
+    *,
+    search: bool,
+) -> RetimedTrajectory:
+    """:func:`retime_trajectory`; ``search``: a refused ``--speed`` looks for the largest
+    feasible one (:func:`_largest_speed`; not while it looks)."""
     # The retimed path follows the log: inside the position limits, or refused. A measured
     # arm's overshoot at a limit it tracks (a replay's log) is set onto the limit, and said.
     trajectory, clamp = clamp_to_position_limits(trajectory)
@@ -1364,9 +1425,14 @@ def retime_trajectory(
         if request.duration_s is None:
             kept = SHORTEST_MARGIN * stretch * sum(planned.values())
             hint += f"; keeping the movements' proportions, they need at least {kept:.3f} s"
-            if request.speed is not None:
-                largest = request.speed / (SHORTEST_MARGIN * stretch)
-                hint += f" (the largest feasible --speed is {largest:.3f})"
+            if request.speed is not None and search:  # (a plan made to search says none)
+                searched = float(trajectory.time_s[-1]) <= SPEED_SEARCH_MAX_S
+                found = _largest_speed(trajectory, request,
+                                       request.speed / (SHORTEST_MARGIN * stretch),
+                                       waypoints_m, waypoint_names, searched)  # fmt: skip
+                if found is not None:
+                    largest, refused = found
+                    hint += f" (--speed {largest:.3f} is feasible, {refused:.3f} is not)"
         raise InfeasibleRequest(
             f"infeasible: within the limits (margin {LIMIT_MARGIN}) the retimed part cannot "
             f"last {asked:.3f} s; the shortest feasible duration is {shortest:.3f} s{hint}",
