@@ -54,7 +54,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Self
 
 import mujoco
 import numpy as np
@@ -1087,7 +1087,7 @@ class _NativeLoop:
                 self._moved.notify_all()
             self._thread.join()
 
-    def __enter__(self) -> _NativeLoop:
+    def __enter__(self) -> Self:
         self.start()
         return self
 
@@ -1095,44 +1095,37 @@ class _NativeLoop:
         self.close()
 
 
-class SimulationAhead:
+class SimulationAhead(_NativeLoop):
     """A command stream simulated ahead of its plan's checks (:meth:`PlaybackSim.ahead`).
 
     The native loop starts from the arm's state when this is made and simulates the
-    stream as far as its control rows are made (:meth:`supply`, as the feed-forward is
-    computed), while the caller's thread finishes the plan: the feed-forward, the
-    preflight, the contact check. Nothing it simulates is checked, logged, shown or
-    handed out before :func:`run_plan` takes it, which happens only once the plan has
-    passed; a refusal leaves the ``with`` block, which stops it and drops what it
-    simulated. On a real arm nothing would move before the preflight passed; here
-    nothing that was simulated is kept before it did, and the result is the one a run
-    begun after the checks gives, bit for bit (tests/test_replay_limits.py).
+    stream as far as its control rows are made (:meth:`supply_feed_forward`, as the
+    feed-forward is computed), while the caller's thread finishes the plan: the
+    feed-forward, the preflight, the contact check. Nothing it simulates is checked,
+    logged, shown or handed out before :func:`run_plan` takes it, which happens only once
+    the plan has passed; a refusal leaves the ``with`` block, which stops it and drops
+    what it simulated. On a real arm nothing would move before the preflight passed;
+    here nothing that was simulated is kept before it did, and the result is the one a
+    run begun after the checks gives, bit for bit (tests/test_replay_limits.py).
+
+    Attributes:
+        ff_nm: The stream's feed-forward (N, dof), filled as it is supplied.
+        state0: The arm's state the simulation began from.
     """
 
-    def __init__(self, loop: _NativeLoop, ff_nm: FloatArray, state0: FloatArray) -> None:
-        self.loop, self.ff_nm, self.state0 = loop, ff_nm, state0
+    def __init__(self, native: rollout.Rollout, model: mujoco.MjModel, data: mujoco.MjData,
+                 steps: int, control: ControlRows, state0: FloatArray, ff_nm: FloatArray, *,
+                 breaks: Sequence[int], supplied: bool) -> None:  # fmt: skip
+        super().__init__(native, model, data, steps, control, state0, breaks=breaks,
+                         ready=None if supplied else 0)  # fmt: skip
+        self.ff_nm, self.state0 = ff_nm, state0
 
-    def supply(self, first: int, ff_nm: FloatArray) -> None:
+    def supply_feed_forward(self, first: int, ff_nm: FloatArray) -> None:
         """The feed-forward of samples [first, first + len(ff_nm)): the worker may
         simulate them."""
         stop = first + len(ff_nm)
         self.ff_nm[first:stop] = ff_nm
-        self.loop.supply(stop)
-
-    def start(self) -> None:
-        """Begin simulating (once)."""
-        self.loop.start()
-
-    def close(self) -> None:
-        """Stop the simulation (what it ran past what was taken is dropped)."""
-        self.loop.close()
-
-    def __enter__(self) -> SimulationAhead:
-        self.start()
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.close()
+        self.supply(stop)
 
 
 class _RowLog:
@@ -1300,16 +1293,16 @@ class PlaybackSim:
     def ahead(self, stream: CommandStream, ff_nm: FloatArray | None = None) -> SimulationAhead:
         """The whole ``stream`` simulated from the arm's state now, on the native loop's
         worker, while its feed-forward is made (``ff_nm`` None: supplied part by part,
-        :meth:`SimulationAhead.supply`) and the plan is checked; :func:`run_plan` checks,
-        logs and hands out its blocks, phase by phase, once the plan has passed."""
+        :meth:`SimulationAhead.supply_feed_forward`) and the plan is checked;
+        :func:`run_plan` checks, logs and hands out its blocks, phase by phase, once the
+        plan has passed."""
         n = len(stream.q_rad)
         ff = np.empty((n, self.dof)) if ff_nm is None else ff_nm
         state0 = self._state()
         control = self._control_rows(stream.q_rad, stream.dq_rad_s, ff)
-        loop = _NativeLoop(self._rollout, self.model, self._native_data, n, control, state0,
-                           breaks=[p.first for p in stream.phases],
-                           ready=None if ff_nm is not None else 0)  # fmt: skip
-        return SimulationAhead(loop, ff, state0)
+        return SimulationAhead(self._rollout, self.model, self._native_data, n, control, state0,
+                               ff, breaks=[p.first for p in stream.phases],
+                               supplied=ff_nm is not None)  # fmt: skip
 
     def restore(self, state: FloatArray) -> None:
         """The arm back in a state taken before (MuJoCo's full physics state)."""
@@ -1329,8 +1322,8 @@ class PlaybackSim:
         """:meth:`run` on the stream's samples [first, first + len(q_cmd)) that ``ahead``
         simulates (a phase of it), from the arm's state now, which is the one it had
         before ``first``."""
-        return self._track(ahead.loop, first, q_cmd, dq_cmd, gravity_nm, tolerance_rad,
-                           progress, on_chunk)  # fmt: skip
+        return self._track(ahead, first, q_cmd, dq_cmd, gravity_nm, tolerance_rad, progress,
+                           on_chunk)  # fmt: skip
 
     def run(
         self,
@@ -1666,7 +1659,7 @@ def _feed_forward_ahead(
     s = planned.command
     for first in range(0, len(s.q_rad), FEED_FORWARD_ROWS):
         part = slice(first, first + FEED_FORWARD_ROWS)
-        ahead.supply(first, motion_feed_forward(s.q_rad[part], s.dq_rad_s[part],
+        ahead.supply_feed_forward(first, motion_feed_forward(s.q_rad[part], s.dq_rad_s[part],
                                                 s.ddq_rad_s2[part], planned.finger_m, arm,
                                                 threads=1))  # fmt: skip
     return ahead.ff_nm, planned_gravity(s.q_rad, planned.finger_m, arm)
