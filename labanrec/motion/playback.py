@@ -1308,23 +1308,6 @@ class PlaybackSim:
         """The arm back in a state taken before (MuJoCo's full physics state)."""
         self._set_state(state.copy())
 
-    def track(
-        self,
-        ahead: SimulationAhead,
-        first: int,
-        q_cmd: FloatArray,
-        dq_cmd: FloatArray,
-        gravity_nm: FloatArray,
-        tolerance_rad: float | None,
-        progress: Callable[[int], None] | None = None,
-        on_chunk: Chunk | None = None,
-    ) -> tuple[int, str]:
-        """:meth:`run` on the stream's samples [first, first + len(q_cmd)) that ``ahead``
-        simulates (a phase of it), from the arm's state now, which is the one it had
-        before ``first``."""
-        return self._track(ahead, first, q_cmd, dq_cmd, gravity_nm, tolerance_rad, progress,
-                           on_chunk)  # fmt: skip
-
     def run(
         self,
         q_cmd: FloatArray,
@@ -1344,10 +1327,10 @@ class PlaybackSim:
         control = self._control_rows(q_cmd, dq_cmd, ff_nm)
         with _NativeLoop(self._rollout, self.model, self._native_data, len(q_cmd), control,
                          self._state()) as loop:  # fmt: skip
-            return self._track(loop, 0, q_cmd, dq_cmd, gravity_nm, tolerance_rad, progress,
-                               on_chunk)  # fmt: skip
+            return self.track(loop, 0, q_cmd, dq_cmd, gravity_nm, tolerance_rad, progress,
+                              on_chunk)  # fmt: skip
 
-    def _track(
+    def track(
         self,
         loop: _NativeLoop,
         first: int,
@@ -1358,8 +1341,9 @@ class PlaybackSim:
         progress: Callable[[int], None] | None = None,
         on_chunk: Chunk | None = None,
     ) -> tuple[int, str]:
-        """:meth:`run` on steps [first, first + len(q_cmd)) of ``loop``, from the arm's
-        state now (the loop's before step ``first``)."""
+        """:meth:`run` on steps [first, first + len(q_cmd)) of ``loop`` (a
+        :class:`SimulationAhead`'s phase), from the arm's state now (the loop's before step
+        ``first``)."""
         n = len(q_cmd)
         state = self._state()
         # The measured rows go straight into the log (rows past a stop are written over by
