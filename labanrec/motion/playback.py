@@ -865,7 +865,8 @@ class ReplayResult:
         tracking: Tracking error over playback, aligned: rms/max per joint (rad), end
             effector (mm).
         command: The command's smoothing (noise, deviation from the log) and limit shares.
-        wall_s: Wall-clock time of the simulation.
+        wall_s: Wall-clock time of the simulation (from its start, while the plan is checked
+            beside it, to its end).
         dry_run: True when only the plan and the preflight ran.
     """
 
