@@ -116,6 +116,7 @@ def test_a_waypoint_out_of_reach_is_one_clear_error(tmp_path: Path) -> None:
     assert ran.stderr.count("\n") == 1 and "Traceback" not in ran.stderr
     assert "waypoint A (0.451, 0.188, 0.715) m is out of the xarm7's reach" in ran.stderr
     assert "screw-like form" in ran.stderr
+    assert ran.stderr.startswith(f"labanrec: error: {expression}: far: ")  # the file named
     assert list(tmp_path.iterdir()) == [expression]
     arm = builtin_arm("xarm7")
     points = np.array([[0.3, 0.0, 0.4], [1.2, 0.0, 0.4], [0.3, 0.2, 0.4], [0.3, 0.0, 0.4]])

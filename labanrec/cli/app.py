@@ -28,7 +28,7 @@ import click
 
 from labanrec.cli.arm_options import arm_from_options, robot_options
 from labanrec.cli.progress import on_terminal, progress, steps
-from labanrec.errors import CheckFailed, InputError, LabanrecError, NotMcapError
+from labanrec.errors import CheckFailed, InputError, LabanrecError, NotMcapError, PlanningError
 
 if TYPE_CHECKING:
     from labanrec.robot.arm import Arm
@@ -237,6 +237,10 @@ def record(
                 result = run_record(
                     config, progress=bar, on_block=None if viewer is None else viewer.block
                 )
+        except PlanningError as exc:  # the expression's waypoints: name its file
+            if exc.path is None and Path(expression).is_file():
+                raise PlanningError(exc.message, path=expression) from None
+            raise
         except RecordingInterrupted as stop:
             r = stop.result
             click.echo(
