@@ -104,6 +104,21 @@ def test_every_reader_refuses_bad_files_in_one_line(
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
+@pytest.mark.parametrize("size", [8, 9, 30])
+def test_a_file_shorter_than_any_mcap_says_it_is_truncated(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], size: int
+) -> None:
+    """A file cut to its first bytes (the magic, a few more) is named truncated, with its
+    size (it read 'cannot read: Invalid argument': the reader's seek before its start)."""
+    path = tmp_path / "cut.mcap"
+    path.write_bytes((RECORDINGS / "shy.mcap").read_bytes()[:size])
+    for argv in (["info", str(path)], ["annotate", str(path), "--no-write"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err == (f"labanrec: error: {path}: truncated MCAP file ({size} bytes: shorter "
+                       "than any MCAP file's header and footer)"), err  # fmt: skip
+
+
 def test_debug_shows_the_traceback(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = _more_bad_files(tmp_path)["wrong magic"]
     assert main(["--debug", "info", str(path)]) == 2

@@ -31,6 +31,8 @@ and :func:`labanrec.io.recording.read_recording`) goes through :func:`iter_chann
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import struct
 import zlib
 from collections.abc import Iterator, Sequence
@@ -81,10 +83,22 @@ READ_ERRORS: tuple[type[BaseException], ...] = (
 """What mcap's reader (and reading a file) raises on a damaged file."""
 
 
+SMALLEST_MCAP_BYTES = 62
+"""The smallest MCAP file: the magic (8 bytes), a header record with two empty strings
+(17), a footer record (29) and the magic again (8); a shorter one is cut short (its
+reader seeks to the footer before the file's start: EINVAL)."""
+
+
 def read_failure(path: Path, exc: BaseException) -> RecordingFormatError:
     """A one-line RecordingFormatError for an exception raised while reading ``path``."""
     if isinstance(exc, IsADirectoryError):
         return NotMcapError("is a folder, not an MCAP file", path=path)
+    if isinstance(exc, OSError) and exc.errno == errno.EINVAL:  # a seek before its start
+        with contextlib.suppress(OSError):
+            size = path.stat().st_size
+            if size < SMALLEST_MCAP_BYTES:
+                why = f"{size} bytes: shorter than any MCAP file's header and footer"
+                return RecordingFormatError(f"truncated MCAP file ({why})", path=path)
     if isinstance(exc, OSError) and exc.strerror:
         return RecordingFormatError(f"cannot read: {exc.strerror}", path=path)
     lines = str(exc).strip().splitlines()
