@@ -277,6 +277,28 @@ def _into_the_floor(tmp_path: Path) -> tuple[Path, np.ndarray]:
     return _write(tmp_path / "floor.mcap", q, stamps), t
 
 
+def test_a_rate_fix_says_the_contact_the_log_then_makes(tmp_path: Path) -> None:
+    """A log too fast at 5-6 s (18 rad/s^2) that then leans into the floor: the --rate the
+    refusal names is inside the limits, and the fix says the log's motion would then
+    collide and which window does not; that window at that rate replays (it named the
+    rate "checked to pass", and that replay was refused for the contact)."""
+    q, stamps = _source()
+    t = (stamps - stamps[0]) / 1e9
+    lean = 3 * np.clip((t - 3.0) / 2.0, 0, 1) ** 2 - 2 * np.clip((t - 3.0) / 2.0, 0, 1) ** 3
+    q[:, 1] += 0.9 * lean  # into the floor from 3 s, as _into_the_floor
+    q[:, 3] += 0.6 * lean
+    q[:, 0] += 0.05 * np.sin(2 * np.pi * 3 * t) * ((t > 1) & (t < 2))
+    path = _write(tmp_path / "fast-floor.mcap", q, stamps)
+    with pytest.raises(PreflightFailed) as info:
+        replay(path, None, ReplayOptions(dry_run=True))
+    fix = info.value.fix
+    assert "(inside the limits; at that rate the log's motion would collide at" in fix, fix
+    rate = float(fix.split("--rate ")[1].split()[0])
+    until = float(fix.split("--until ")[1].split(")")[0])
+    result = replay(path, None, ReplayOptions(rate=rate, until_s=until, dry_run=True))
+    assert result.dry_run
+
+
 def test_a_log_into_the_floor_is_refused_before_anything_moves(tmp_path: Path) -> None:
     """The preflight looks for contacts in the whole command: the log's own motion into the
     floor is refused (exit 1, nothing written) at its log time, and the ``--until`` the

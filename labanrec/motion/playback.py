@@ -519,6 +519,21 @@ def playback_command(
     raise PreflightFailed(widest[1], fix, path=trajectory.source)
 
 
+def _contact_at(trajectory: JointTrajectory, options: ReplayOptions) -> str:
+    """What the replay at ``options`` (a rate found to pass the limits) would hit and the
+    window that does not, or "" (it had named a --rate "checked to pass" that then
+    collided)."""
+    try:
+        plan = plan_replay(trajectory, options)
+        check_collision_free(PlaybackSim(plan.start_pose_rad, plan.finger_m, plan.arm), plan,
+                             trajectory, options)  # fmt: skip
+    except CheckFailed as exc:
+        return exc.message
+    except (PreflightFailed, InputError):
+        return ""
+    return ""
+
+
 def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: PlaybackCommand) -> str:
     """``labanrec replay FILE --rate R`` with the fastest R found to pass (or retime)."""
     shares = limit_shares(command.q_rad, trajectory.arm)
@@ -570,14 +585,16 @@ def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: Play
                 rate = mid
             else:
                 failed = mid
-        chosen = fitting(rate)
-        if chosen is not None and chosen.until_s != options.until_s:  # the first window
+        chosen = fitting(rate) or replace(options, rate=rate)
+        contact = _contact_at(trajectory, chosen)
+        checked = f"inside the limits; at that rate {contact}" if contact else "checked to pass"
+        if chosen.until_s != options.until_s:  # the first window
             return (
                 f"labanrec replay {trajectory.source} --rate {rate:g} --until "
-                f"{chosen.until_s:g} (checked to pass; the whole log at that rate needs more "
+                f"{chosen.until_s:g} ({checked}; the whole log at that rate needs more "
                 "memory than the replay may take: the rest in windows as long)"
             )
-        return f"labanrec replay {trajectory.source} --rate {rate:g} (checked to pass)"
+        return f"labanrec replay {trajectory.source} --rate {rate:g} ({checked})"
     return _retime_fix(trajectory)  # too fast at any rate here: slowed along its path
 
 
