@@ -361,7 +361,7 @@ def _flow_label(reports: tuple[MovementReport, ...], th: Thresholds) -> Label:
         _median(reports, "waypoint_count"),
         th.free_min_waypoints - 0.5,
         ("bound", "free"),
-        "median waypoints per movement",
+        f"median waypoints per movement (Free from free_min_waypoints = {th.free_min_waypoints})",
         th.flow_uncertain_waypoints,
         {
             "ldlj": _median(reports, "ldlj"),
