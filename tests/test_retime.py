@@ -305,6 +305,21 @@ def test_a_refused_speed_names_the_largest_found_feasible_beside_one_that_is_not
         retime_trajectory(trajectory, RetimeRequest(speed=bad))
 
 
+def test_a_log_where_only_the_hand_turns_is_refused_saying_so() -> None:
+    """Joint 7 swinging 0.5 rad each way, the rest at home: no end-effector movement to
+    retime, and the refusal says the joints do move (it said only 'the end effector does
+    not move', of a hand turning by 1 rad)."""
+    from labanrec.errors import InputError
+    from labanrec.io.trajectory import trajectory_from_arrays
+    from labanrec.motion.time_law import retime_trajectory
+
+    t = np.arange(800) / 100.0
+    q = np.tile(robot.HOME_Q_RAD, (len(t), 1))
+    q[:, 6] += 0.5 * np.sin(2 * np.pi * t)
+    with pytest.raises(InputError, match=r"does not move \(the joints do, by up to 1\.000 rad"):
+        retime_trajectory(trajectory_from_arrays(t, q), RetimeRequest(speed=0.5))
+
+
 def test_more_free_waypoints_than_can_be_told_apart_are_refused() -> None:
     """--flow free --waypoints 50 said '(free, 50 waypoints)' a movement and read Bound, 2
     a movement, exit 0; above 100 the count was changed unsaid. At most 5 are taken."""

@@ -1232,7 +1232,11 @@ def _movements(
     kin = D.kinematics(trajectory)
     found = segment(kin, DEFAULT_THRESHOLDS, waypoints_m, waypoint_names).movements
     if not found:
-        raise InputError("no movement to retime: the end effector does not move",
+        turned = float(np.max(np.ptp(trajectory.q_rad, axis=0))) if len(trajectory.q_rad) else 0.0
+        also = (f" (the joints do, by up to {turned:.3f} rad: retime times the end effector's "
+                "movements, and only the hand turns or the arm hardly moves here)"
+                if turned > 1e-3 else "")  # fmt: skip
+        raise InputError(f"no movement to retime: the end effector does not move{also}",
                          path=trajectory.source)  # fmt: skip
     # Each movement's path runs from leaving its first waypoint to arriving at its last;
     # the rests between them (the recorded settling, a few millimetres) are bridged by
