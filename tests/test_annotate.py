@@ -231,3 +231,22 @@ def test_a_replay_record_without_a_usable_playback_gives_no_window(phases: objec
     meta = dict(take.metadata)
     meta["labanrec.replay"] = {} if phases is None else {"phases": phases}
     assert dataclasses.replace(take, metadata=meta).playback_window_s is None
+
+
+def test_a_directional_mode_checked_against_none_reports_its_margin_s_unit() -> None:
+    """Spoke-like-hesitant checked as shy (no Retreating, so no mode): the Directional
+    label and its violation give the retreats per movement its margin is measured in (2
+    against 1, margin -1), not the retreats' straightness beside a margin in retreats
+    ('0.9893 vs threshold 0.9, margin -1')."""
+    from labanrec.laban.annotate import checked_against
+
+    take = shipped.annotation("spoke-like-hesitant")
+    label = take.labels["directional"]
+    assert label.value == "spoke-like" and label.descriptor.startswith("median retreat")
+    checked = checked_against(take, {"directional": "none"}, "none")
+    against = checked.labels["directional"]
+    per_movement = take.labels["shape_quality"].measured
+    assert against.measured == per_movement and against.descriptor.startswith("retreats")
+    assert against.margin == pytest.approx(against.threshold - against.measured)
+    (violation,) = checked.violations
+    assert (violation.measured, violation.threshold) == (against.measured, against.threshold)

@@ -106,9 +106,17 @@ class Label:
         return abs(self.margin) < self.uncertain_within
 
     def against_value(self, wanted: str) -> Label:
-        """The label with its margin measured against ``wanted`` (one of its values)."""
+        """The label with its margin measured against ``wanted`` (one of its values); a
+        Directional mode checked against "none" reports the retreats per movement it was
+        decided on (its margin's unit) instead of the retreats' straightness."""
         if wanted not in self.margins:
             raise ValueError(f"{self.feature} cannot be {wanted!r}")
+        if self.feature == "directional" and wanted == "none" and self.value != "none":
+            count = self.details["retreats_per_movement"]
+            return replace(self, against=wanted, measured=count,
+                           threshold=count + self.margins["none"],
+                           descriptor="retreats per movement (Retreating, so a mode)",
+                           uncertain_within=self.details["quality_uncertain_within"])  # fmt: skip
         return replace(self, against=wanted)
 
     def as_dict(self) -> dict[str, object]:
@@ -536,6 +544,8 @@ def _retreat_labels(reports: tuple[MovementReport, ...], th: Thresholds) -> tupl
         {
             "spoke_share": float(np.mean([s >= th.spoke_min_straightness for s in straightness])),
             "advance_straightness": float(np.median([r["advance_straightness"] for r in retreats])),
+            "retreats_per_movement": per_movement,
+            "quality_uncertain_within": th.shape_quality_uncertain_per_movement,
         },
         high_at_threshold=True,
     )
@@ -804,10 +814,9 @@ def _violations(annotation: Annotation, expected: Mapping[str, str]) -> tuple[Vi
     for feature, wanted in expected.items():
         label = annotation.labels[feature]
         if label.value != wanted:
-            margin = label.against_value(wanted).margin
-            out.append(
-                Violation(feature, wanted, label.value, label.measured, label.threshold, margin)
-            )
+            against = label.against_value(wanted)  # in the unit its margin is measured in
+            out.append(Violation(feature, wanted, label.value, against.measured,
+                                 against.threshold, against.margin))  # fmt: skip
     return tuple(out)
 
 
