@@ -34,7 +34,7 @@ from __future__ import annotations
 import functools
 import struct
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +91,11 @@ class JointStateBatch:
     def __len__(self) -> int:
         """Number of messages."""
         return int(self.stamps_ns.shape[0])
+
+    def rows(self, index: BoolArray | npt.NDArray[np.intp]) -> JointStateBatch:
+        """The messages ``index`` selects (a mask, or an order), as a batch of their own."""
+        return replace(self, stamps_ns=self.stamps_ns[index], position=self.position[index],
+                       velocity=self.velocity[index], effort=self.effort[index])  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -688,16 +688,14 @@ def _joint_episode(
     numbers = np.flatnonzero(~copies)  # each message's number in the source
     if copies.any():
         kept = ~copies
-        batch = replace(batch, stamps_ns=batch.stamps_ns[kept], position=batch.position[kept],
-                        velocity=batch.velocity[kept], effort=batch.effort[kept])  # fmt: skip
+        batch = batch.rows(kept)
         log_ns = log_ns[kept]
     # messages that arrived out of their sampling order put back in it, as the stages do
     order, t_ns, source = message_times_ns(batch.stamps_ns, log_ns)
     reordered = 0
     if order is not None:
         reordered = int(np.sum(order != np.arange(len(order))))
-        batch = replace(batch, stamps_ns=batch.stamps_ns[order], position=batch.position[order],
-                        velocity=batch.velocity[order], effort=batch.effort[order])  # fmt: skip
+        batch = batch.rows(order)
         log_ns = log_ns[order]
         numbers = numbers[order]
     t0 = int(t_ns[0]) if len(t_ns) else 0
