@@ -927,7 +927,9 @@ def tracking_error(
     error = q_rad[rows, :dof] - q_cmd_rad[rows]
     kin = kinematics(arm)
     spread = rows[:: max(len(rows) // 2000, 1)]
-    worst = rows[np.argsort(np.max(np.abs(error), axis=1))[-EE_WORST_ROWS:]]
+    largest = np.max(np.abs(error), axis=1)
+    k = min(EE_WORST_ROWS, len(rows))
+    worst = rows[np.argpartition(largest, len(rows) - k)[len(rows) - k :]]  # no full sort
     picked = np.concatenate([spread, worst])
     ee_m = kin.ee_positions(q_rad[picked, :dof]) - kin.ee_positions(q_cmd_rad[picked])
     ee_error_mm = np.linalg.norm(ee_m, axis=1) * 1000.0
