@@ -5,7 +5,10 @@ Retreating and with it (Spoke-like and Arc-like): 96 expressions, each written a
 expression, recorded with ``labanrec.record`` (the simulated arm, as a user would) and
 annotated from its file. Each cell gets its own waypoint place on the lines (four per
 form, where the form can hold the whole path), its own seed (1-5) and its own
-/joint_states rate (100, 250, 500, 1000 Hz). Each take is annotated as recorded and
+/joint_states rate (100, 250, 500, 1000 Hz). A calibration cell's waypoints sit at about
+one place on all three lines (u, u + 0.02, u on A, B, C); a test cell's waypoint on B sits
+at another of its form's places, two along (u, u', u), so that its movements are long and
+climb or fall along the lines as well as crossing them. Each take is annotated as recorded and
 again with a human hand's tremor and noise added (:mod:`labanrec.laban.hand_noise`).
 
 Parts: the *calibration* part is every cell at its form's first waypoint place (24
@@ -62,7 +65,7 @@ PLACES: dict[ShapeForm, tuple[float, ...]] = {
     ShapeForm.SCREW: (0.08, 0.20, 0.36, 0.50),
     ShapeForm.BALL: (0.06, 0.14, 0.22, 0.30),
 }
-"""Line parameters u of the waypoints per form (B gets u + 0.02), where each form holds
+"""Line parameters u of the waypoints per form (see :func:`line_params`), where each form holds
 its whole path: Wall-like from 0.5 to 0.85 (the raised arm cannot reach lower points or
 higher ones with the hand bent over), Pin-like from 0.5 to 0.95 (the forward hand
 cannot reach low points), Screw-like up to about 0.6, Ball-like up to about 0.35."""
@@ -84,6 +87,15 @@ class Cell:
         return "calibration" if self.place == 0 else "test"
 
 
+def line_params(form: ShapeForm, place: int) -> tuple[float, float, float]:
+    """The u of a cell's waypoints on A, B and C: at its place, B 0.02 higher, on the
+    calibration part (place 0); on the test part, B at the form's place two along."""
+    u = PLACES[form][place]
+    if place == 0:
+        return (u, u + 0.02, u)
+    return (u, PLACES[form][(place + 2) % len(PLACES[form])], u)
+
+
 def cells(weights: str = "strong") -> list[Cell]:
     """The 96 cells; ``weights``: "strong" (the matrix as documented first), "light", or
     "alternate" (Light in every second cell)."""
@@ -101,6 +113,7 @@ def cells(weights: str = "strong") -> list[Cell]:
         )
         expression = cell_expression(time_, space, flow, form, u, directional, name=name,
                                      title=name, weight=weight)  # fmt: skip
+        expression = replace(expression, line_params=line_params(form, place))
         out.append(Cell(i, expression, place, 1 + i % 5, RATES_HZ[(i // 4) % 4]))
     return out
 
@@ -155,7 +168,7 @@ def run(selected: list[Cell], folder: Path) -> list[dict[str, object]]:
         row: dict[str, object] = {
             "cell": cell.expression.name,
             "part": cell.part,
-            "u": cell.expression.line_params[0],
+            "u": list(cell.expression.line_params),
             "seed": cell.seed,
             "rate_hz": cell.rate_hz,
             "expected": expected_labels(cell.expression),

@@ -22,10 +22,10 @@ from typing import TypeVar
 T = TypeVar("T")
 
 LONG_TAKE = Path(__file__).resolve().parent / "data" / "long-take.toml"
-"""An expression whose take lasts 39.5 s simulated: interrupted a second in, most of it
+"""An expression whose take lasts 46.8 s simulated: interrupted a second in, most of it
 is still ahead."""
 
-LONG_TAKE_S = 39.5
+LONG_TAKE_S = 46.8
 
 
 class Command:

@@ -120,8 +120,8 @@ def test_sigint_leaves_finished_readable_file(tmp_path: Path) -> None:
     out = tmp_path / "take.mcap"
     take = Command("record", str(LONG_TAKE), "-o", str(out))
     # Into a pipe, record writes its start line once the first block is in the file:
-    # the take is under way, with most of its 39.5 s ahead of it.
-    take.wait_for(r"record long-take: started, 39\.\d+ s to simulate\n")
+    # the take is under way, with most of its 46.8 s ahead of it.
+    take.wait_for(r"record long-take: started, 46\.\d+ s to simulate\n")
     take.proc.send_signal(signal.SIGINT)
     assert take.finish() == 130, take.stderr
     err = take.stderr

@@ -3,6 +3,7 @@ beyond the six, recorded at other places, seeds and rates, keep every label."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -39,3 +40,20 @@ def test_matrix_cell_keeps_its_labels(tmp_path: Path, cell: tuple) -> None:  # t
         str(v) for v in annotation.violations
     ]
     assert annotation.passed
+
+
+@pytest.mark.parametrize("form", [ShapeForm.SCREW, ShapeForm.WALL], ids=lambda f: f.value)
+def test_indirect_with_waypoints_far_apart_reads_indirect(tmp_path: Path, form: ShapeForm) -> None:
+    """Waypoints at far-apart places on the lines (each form's reach: Screw-like 0.08 to
+    0.5, Wall-like 0.55 to 0.8) make long movements; the take's Indirect Space still
+    reads Indirect, the form still held (one arc of 0.1 m read Direct: D/L 0.90, 0.86)."""
+    low, high = {ShapeForm.SCREW: (0.08, 0.5), ShapeForm.WALL: (0.55, 0.8)}[form]
+    expression = cell_expression(Time.SUSTAINED, Space.INDIRECT, Flow.BOUND, form, low)
+    expression = replace(expression, line_params=(low, high, low))
+    out = tmp_path / "far.mcap"
+    labanrec.record(labanrec.RecordConfig(expression, out, seed=3, rate_hz=250))
+    annotation = annotate(out)
+    assert annotation.label_values() == expected_labels(expression), [
+        str(v) for v in annotation.violations
+    ]
+    assert annotation.labels["space"].margin > 0.05

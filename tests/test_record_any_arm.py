@@ -4,6 +4,7 @@ waypoint out of reach is one clear error, and the Panda's recordings do not chan
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ from labanrec.laban.shape_forms import (
     require_reach,
 )
 from labanrec.laban.vocabulary import ShapeForm
-from labanrec.motion.playback import PreflightFailed, ReplayOptions
+from labanrec.motion.playback import ReplayOptions
 from labanrec.motion.replay import replay
 from labanrec.robot import kinematics, panda
 from labanrec.robot.arms import builtin_arm, load_arm
@@ -253,37 +254,39 @@ def test_contacts_are_found_as_a_full_forward_pass_finds_them() -> None:
 def test_a_take_that_touches_itself_fails_its_check_and_replay_refuses_it(
     tmp_path: Path,
 ) -> None:
-    """tests/data/long-take.toml taught on the xArm 7 brings link 6 against link 1 (the
-    teaching simulation does not prevent it): ``record`` keeps the take, says so and
-    exits 1; ``replay`` refuses it before anything moves and names an ``--until`` before
-    the contact and a ``--start-offset`` after it, each planning, passing the preflight
-    and making no contact."""
+    """tests/data/long-take.toml in the Wall-like form, taught on the xArm 7, brings link 6
+    against link 1 (the teaching simulation does not prevent it): ``record`` keeps the
+    take, says so and exits 1; ``replay`` refuses it before anything moves and names an
+    ``--until`` before the contact and a ``--start-offset`` after it, each planning,
+    passing the preflight and making no contact."""
+    expression = tmp_path / "wall-take.toml"
+    text = (ROOT / "tests" / "data" / "long-take.toml").read_text()
+    expression.write_text(text.replace('form = "screw-like"', 'form = "wall-like"'))
     path = tmp_path / "long.mcap"
-    ran = run("record", str(ROOT / "tests" / "data" / "long-take.toml"), "--robot", "xarm7",
-              "-o", str(path), "--quiet", "--rate", "100")  # fmt: skip
+    ran = run("record", str(expression), "--robot", "xarm7", "-o", str(path), "--quiet",
+              "--rate", "100")  # fmt: skip
     assert ran.returncode == 1 and path.exists(), ran.stderr
     assert "the take fails its check (kept): contact between" in ran.stderr
     report = check_recording(path)
     assert report.contact.startswith("contact between") and report.contact_s is not None
-    options = ReplayOptions(dry_run=True)
-    try:
-        replay(path, None, options)
-    except PreflightFailed as refused:  # too fast for the xArm's limits: the rate it names
-        options = ReplayOptions(rate=float(refused.fix.split("--rate ")[1].split()[0]),
-                                dry_run=True)  # fmt: skip
     with pytest.raises(CheckFailed, match="the log's motion would collide at") as refused:
-        replay(path, None, options)
+        replay(path, None, ReplayOptions(dry_run=True))
     contact_s = float(str(refused.value).split("would collide at ")[1].split()[0])
     assert abs(contact_s - report.contact_s) < 0.05  # the recorded sample, or the next check
     until_s = float(str(refused.value).split("--until ")[1].split(")")[0])
     assert until_s < contact_s
-    result = replay(path, None, ReplayOptions(rate=options.rate, until_s=until_s, dry_run=True))
-    assert result.dry_run
-    # the contact ends in the log: the window after it is named too, and replays
+    assert replay(path, None, ReplayOptions(until_s=until_s, dry_run=True)).dry_run
+    # a window from later on meets the arm's next contact, which ends in the log: the
+    # window before it and the one after it are both named, and both replay
+    later = ReplayOptions(start_offset_s=contact_s + 3.0, dry_run=True)
+    with pytest.raises(CheckFailed, match="the log's motion would collide at") as refused:
+        replay(path, None, later)
+    next_s = float(str(refused.value).split("would collide at ")[1].split()[0])
+    until_s = float(str(refused.value).split("--until ")[1].split(")")[0])
     start_s = float(str(refused.value).split("--start-offset ")[1].split(")")[0])
-    assert start_s > contact_s + 1.0  # the arm stays against itself for seconds
-    after = ReplayOptions(rate=options.rate, start_offset_s=start_s, dry_run=True)
-    assert replay(path, None, after).dry_run
+    assert contact_s + 3.0 < until_s < next_s < start_s
+    assert replay(path, None, replace(later, until_s=until_s)).dry_run
+    assert replay(path, None, ReplayOptions(start_offset_s=start_s, dry_run=True)).dry_run
 
 
 def test_a_take_folded_against_a_joint_limit_stays_inside_it(tmp_path: Path) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from labanrec.laban.expressions import BUILTIN_EXPRESSIONS
@@ -45,7 +47,8 @@ def test_sudden_is_faster_than_sustained() -> None:
 
 
 def test_direct_is_straight_and_indirect_curved() -> None:
-    """Direct movements stay on the chord; Indirect ones bulge by the table's height."""
+    """Direct movements stay on the chord; Indirect ones bulge by the table's height (a
+    share of the chord, split into arcs of at most ``indirect_arc_chord_m``)."""
     for name, straight in (("shy", True), ("happy", False)):
         plan = plan_hand(BUILTIN_EXPRESSIONS[name], dt_s=DT, seed=0)
         for sl in _movement_slices(plan):
@@ -57,7 +60,28 @@ def test_direct_is_straight_and_indirect_curved() -> None:
             if straight:
                 assert dist < 0.01
             else:
-                assert abs(dist - TEACHING_TABLE.indirect_bulge_m) < 0.015
+                chord_m = float(np.linalg.norm(b - a))
+                arcs = np.ceil(chord_m / TEACHING_TABLE.indirect_arc_chord_m)
+                height_m = TEACHING_TABLE.indirect_bulge_ratio * chord_m / arcs
+                assert abs(dist - height_m) < 0.015
+
+
+def test_indirect_is_as_curved_with_waypoints_far_apart() -> None:
+    """An Indirect movement between waypoints far apart weaves across its chord: its
+    straightness stays well on the Indirect side (one arc of the same height would be
+    nearly straight over 0.5 m and more), its deviation never above the arc height."""
+    happy = BUILTIN_EXPRESSIONS["happy"]
+    for params in ((0.55, 0.80, 0.55), (0.8, 0.55, 0.8), (0.08, 0.9, 0.3), (0.5, 0.52, 0.5)):
+        plan = plan_hand(replace(happy, line_params=params), dt_s=DT, seed=0)
+        for sl in _movement_slices(plan):
+            path = plan.position_m[sl]
+            chord_m = float(np.linalg.norm(path[-1] - path[0]))
+            length_m = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+            assert chord_m / length_m < 0.8, (params, chord_m, chord_m / length_m)
+            u = (path[-1] - path[0]) / chord_m
+            off = path - path[0]
+            dist = np.linalg.norm(off - np.outer(off @ u, u), axis=1).max()
+            assert dist < TEACHING_TABLE.indirect_bulge_ratio * TEACHING_TABLE.indirect_arc_chord_m + 0.015
 
 
 def test_free_has_via_point_speed_minima_and_bound_has_one_peak() -> None:

@@ -12,7 +12,12 @@ How each setting shapes the hand's motion (numbers in :data:`TEACHING_TABLE`):
   ``sustained_speed_m_s``), Sudden ones quick (``sudden_speed_m_s``); each movement
   lasts path length / mean speed, never less than the minimum duration.
 - Space: Direct movements follow the straight segment between two waypoints; Indirect
-  ones bulge sideways in a sine arc of height ``indirect_bulge_m`` towards the robot.
+  ones weave sideways across it in sine arcs, the first towards the robot, one arc for
+  every ``indirect_arc_chord_m`` of the segment or part of it, alternating sides, each
+  ``indirect_bulge_ratio`` of its own part of the chord high. So every Indirect
+  movement is as curved (straightness D/L 0.757) whether its waypoints are near or far
+  apart, and never strays more than 0.104 m from its chord: one arc of a fixed height
+  over a long segment would be nearly straight (0.1 m over 0.5 m: D/L 0.92, Direct).
 - Flow: Bound movements start and end at rest and pass only their two waypoints (one
   minimum-jerk stroke); Free movements pass ``free_via_points`` intermediate via points
   without stopping (a chain of quintic strokes, slowing to ``via_speed_ratio`` of the
@@ -25,9 +30,10 @@ How each setting shapes the hand's motion (numbers in :data:`TEACHING_TABLE`):
   stroke's clock would put one inside a retreat's backing-off or recovery (quick or
   short movements), the teacher hesitates on setting off, the retreats one after
   another, then lets go and sweeps through the via points (:func:`_movement`).
-  Spoke-like retreats go straight back along the path; Arc-like retreats leave it
-  along an arc (height ``arc_height_ratio`` of the depth) that rises above the path,
-  in the vertical plane.
+  Spoke-like retreats go straight back, parallel to the chord (along the path of a
+  Direct movement; an Indirect one's arcs stand still meanwhile, so the retreat is
+  straight there too); Arc-like retreats go back the same way along an arc (height
+  ``arc_height_ratio`` of the depth) that rises above it, in the vertical plane.
 - Waypoints: the hand rests ``rest_s`` at each waypoint (the teacher's pause).
 
 A seeded, smooth tremor of ``tremor_m`` (a person's hand is never still) and a jitter
@@ -63,7 +69,9 @@ class TeachingTable:
         rest_s: Rest at each waypoint.
         start_rest_s: Rest at the start pose before the first movement.
         end_rest_s: Rest at the end.
-        indirect_bulge_m: Height of the Indirect arc.
+        indirect_bulge_ratio: Height of each arc of an Indirect movement / the part of
+            the chord it spans.
+        indirect_arc_chord_m: The longest part of the chord one arc spans.
         free_via_points: Intermediate via points of a Free movement.
         via_speed_ratio: Speed at a via point / mean speed of the stroke.
         retreats_per_movement: Retreats in each Hesitant movement.
@@ -88,7 +96,8 @@ class TeachingTable:
     rest_s: float = 1.0
     start_rest_s: float = 0.6
     end_rest_s: float = 0.8
-    indirect_bulge_m: float = 0.10
+    indirect_bulge_ratio: float = 0.40
+    indirect_arc_chord_m: float = 0.26
     free_via_points: int = 2
     via_speed_ratio: float = 0.2
     retreats_per_movement: int = 2
@@ -242,8 +251,9 @@ class _Segment:
         p0: Start waypoint (3,).
         p1: End waypoint (3,).
         chord: ``p1 - p0``.
-        bulge_m: Height of the Indirect arc (0 for Direct).
-        bulge_dir: Direction of the arc (horizontal, towards the robot).
+        bulge_m: Height of the Indirect arcs (0 for Direct).
+        bulge_dir: Direction of the first arc (horizontal, towards the robot).
+        arcs: How many arcs, alternating sides (one sine over ``arcs`` half periods).
     """
 
     p0: FloatArray
@@ -251,10 +261,13 @@ class _Segment:
     chord: FloatArray
     bulge_m: float
     bulge_dir: FloatArray
+    arcs: int = 1
 
-    def at(self, s: FloatArray) -> FloatArray:
-        """Points (N, 3) at path progress ``s`` (N,): the chord plus the sine arc."""
-        arc = (self.bulge_m * np.sin(np.pi * s))[:, None] * self.bulge_dir
+    def at(self, s: FloatArray, arc_s: FloatArray | None = None) -> FloatArray:
+        """Points (N, 3) at path progress ``s`` (N,): the chord plus the sine arcs, these
+        at progress ``arc_s`` when given (a retreat backs off along the chord alone)."""
+        arc_at = s if arc_s is None else arc_s
+        arc = (self.bulge_m * np.sin(np.pi * self.arcs * arc_at))[:, None] * self.bulge_dir
         result: FloatArray = self.p0 + s[:, None] * self.chord + arc
         return result
 
@@ -265,9 +278,13 @@ class _Segment:
 
 
 def _segment(p0: FloatArray, p1: FloatArray, space: Space, table: TeachingTable) -> _Segment:
-    """Space: Direct movements follow the chord, Indirect ones bulge sideways."""
-    bulge = table.indirect_bulge_m if space is Space.INDIRECT else 0.0
-    return _Segment(p0, p1, p1 - p0, bulge, _bulge_direction(p0, p1))
+    """Space: Direct movements follow the chord, Indirect ones weave across it."""
+    if space is not Space.INDIRECT:
+        return _Segment(p0, p1, p1 - p0, 0.0, _bulge_direction(p0, p1))
+    chord_m = float(np.linalg.norm(p1 - p0))
+    arcs = max(1, math.ceil(chord_m / table.indirect_arc_chord_m))
+    bulge_m = table.indirect_bulge_ratio * chord_m / arcs
+    return _Segment(p0, p1, p1 - p0, bulge_m, _bulge_direction(p0, p1), arcs)
 
 
 def _base_duration_s(
@@ -323,11 +340,30 @@ def _stroke_clock(
     return tau, h, back_starts_s
 
 
-def _arc_offset(segment: _Segment, h: FloatArray, table: TeachingTable) -> FloatArray:
-    """Arc-like retreats leave the path along an arc that rises above it."""
+def _arc_offset(segment: _Segment, lost: FloatArray, table: TeachingTable) -> FloatArray:
+    """Arc-like retreats leave the path along an arc that rises above it, going back and
+    coming forward: its height follows the ground lost (``lost``, 0 to 1 of the depth),
+    so the hand is back on the path where it has won that ground back."""
     rise_dir = _rise_direction(segment.p0, segment.p1)
     height = table.arc_height_ratio * table.retreat_depth_m
-    result: FloatArray = (height * np.sin(np.pi * h))[:, None] * rise_dir
+    result: FloatArray = (height * np.sin(np.pi * lost) ** 2)[:, None] * rise_dir
+    return result
+
+
+def _ground_lost(
+    progress: FloatArray, h: FloatArray, back_starts_s: list[float], dt_s: float,
+    depth_per_progress: float,
+) -> FloatArray:  # fmt: skip
+    """How far behind the point where its last retreat began the hand is (N,), as a
+    share of the retreat's depth: ``h`` while the stroke's clock stands still, then less
+    as the stroke goes on during the recovery, 0 once that point is passed again."""
+    if not back_starts_s:
+        return np.zeros_like(h)
+    starts = np.minimum(np.round(np.asarray(back_starts_s) / dt_s).astype(int), len(h) - 1)
+    last = np.searchsorted(starts, np.arange(len(h)), side="right") - 1
+    gained = progress - progress[starts[np.maximum(last, 0)]]
+    lost = np.where(last >= 0, h - gained / depth_per_progress, 0.0)
+    result: FloatArray = np.clip(lost, 0.0, 1.0)
     return result
 
 
@@ -388,7 +424,7 @@ def _movement(
     time (the stroke goes on as the recovery ends), then lets go: the via points share
     the rest of the stroke evenly, so each slows the hand clear of the retreats.
     """
-    length_m = segment.length_m()
+    chord_m = float(np.linalg.norm(segment.chord))
     breaks = _even_breaks(stroke.strokes)
     pause_s = _pause_s(table)
     tau, h, back_starts_s = _clock(stroke, dt_s, table, pause_s)
@@ -404,13 +440,17 @@ def _movement(
         for b in back_starts_s
     ]
     progress = _progress(tau, breaks, table.via_speed_ratio)
-    s = progress - h * (table.retreat_depth_m / length_m)
-    offset = _arc_offset(segment, h, table) if stroke.arc else np.zeros((n, 3))
+    depth_per_progress = table.retreat_depth_m / chord_m
+    s = progress - h * depth_per_progress
+    offset = np.zeros((n, 3))
+    if stroke.arc:
+        lost = _ground_lost(progress, h, back_starts_s, dt_s, depth_per_progress)
+        offset = _arc_offset(segment, lost, table)
     events.append(PlanEvent("movement", label, start_s, start_s + n * dt_s))
     for b in breaks:
         t_via = start_s + float(np.searchsorted(tau, b)) * dt_s
         events.append(PlanEvent("via_point", label, t_via, t_via))
-    return segment.at(s) + offset, events
+    return segment.at(s, arc_s=progress) + offset, events
 
 
 class _Timeline:
