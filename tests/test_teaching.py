@@ -81,7 +81,8 @@ def test_indirect_is_as_curved_with_waypoints_far_apart() -> None:
             u = (path[-1] - path[0]) / chord_m
             off = path - path[0]
             dist = np.linalg.norm(off - np.outer(off @ u, u), axis=1).max()
-            assert dist < TEACHING_TABLE.indirect_bulge_ratio * TEACHING_TABLE.indirect_arc_chord_m + 0.015
+            most_m = TEACHING_TABLE.indirect_bulge_ratio * TEACHING_TABLE.indirect_arc_chord_m
+            assert dist < most_m + 0.015
 
 
 def test_free_has_via_point_speed_minima_and_bound_has_one_peak() -> None:
