@@ -442,7 +442,7 @@ def _movement(
     progress = _progress(tau, breaks, table.via_speed_ratio)
     depth_per_progress = table.retreat_depth_m / chord_m
     s = progress - h * depth_per_progress
-    offset = np.zeros((n, 3))
+    offset: FloatArray = np.zeros((n, 3))
     if stroke.arc:
         lost = _ground_lost(progress, h, back_starts_s, dt_s, depth_per_progress)
         offset = _arc_offset(segment, lost, table)
