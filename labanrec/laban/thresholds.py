@@ -366,10 +366,10 @@ THRESHOLD_SOURCES: Mapping[str, str] = MappingProxyType(
             "the chord, is far above the few per cent of a path's size at which observers "
             "see a moving dot's path deviate (Or et al. 2011; Wilkinson et al. 2016, as "
             "for direct_min_straightness). 0.9 is the max-margin "
-            "cut (0.902) "
+            "cut (0.900) "
             "between the poles on " + _MATRIX + "'s calibration part (Arc-like up to "
-            "0.87 where the Ball-like and Screw-like forms flatten the arc near their "
-            "reach)."
+            "0.85 where the Ball-like and Screw-like forms flatten the arc near their "
+            "reach; Spoke-like from 0.95)."
         ),
         "ball_max_tool_tilt_deg": (
             "The paper's form (laban-spec.md) after Maletic 1987; posture features of "
