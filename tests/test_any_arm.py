@@ -32,7 +32,7 @@ from labanrec.motion.retime import RetimeRequest, retime
 from labanrec.motion.stream import at_rest_around, limit_violations
 from labanrec.motion.time_law import LIMIT_MARGIN
 from labanrec.robot.arm import Arm
-from labanrec.robot.arms import builtin_arm, load_arm
+from labanrec.robot.arms import arm_for_description, builtin_arm, load_arm
 from labanrec.robot.model import kinematics
 
 from .incli import Ran, run
@@ -134,6 +134,39 @@ def test_an_arm_of_its_own_from_the_description(files: dict[str, Path]) -> None:
     assert arm.limits.ddq_max_rad_s2[0] == pytest.approx(10.0)  # the documented default
     given = read_recording(files["toy6"], arm=_arm("toy6")).arm
     assert given.limits.ddq_max_rad_s2[0] == pytest.approx(8.0)  # the limits file's
+
+
+def _without_links(urdf_text: str, drop: tuple[str, ...]) -> str:
+    """The URDF without the links whose names contain any of ``drop``, and their joints."""
+    root = ET.fromstring(urdf_text)
+    gone = {link.get("name") for link in root.findall("link")
+            if any(word in str(link.get("name")) for word in drop)}  # fmt: skip
+    for link in [link for link in root.findall("link") if link.get("name") in gone]:
+        root.remove(link)
+    for joint in root.findall("joint"):
+        child = joint.find("child")
+        if child is not None and child.get("link") in gone:
+            root.remove(joint)
+    return ET.tostring(root, encoding="unicode")
+
+
+@pytest.mark.parametrize(("drop", "ee_frame"), [(("hand", "finger"), "panda_link8"),
+                                                (("tcp",), "panda_hand")])  # fmt: skip
+def test_a_panda_description_without_its_hand_keeps_the_pandas_limits(
+    drop: tuple[str, ...], ee_frame: str
+) -> None:
+    """Franka's arm-only description (it ends at panda_link8), or one without the tool
+    centre point, is still the Panda: its joints, Franka's limits (not the defaults: 10
+    rad/s^2 on joint 2 where the Panda allows 7.5), the end effector where the arm's
+    fixed joints end."""
+    panda = builtin_arm("panda")
+    text = _without_links(panda.urdf_text, drop)
+    arm = arm_for_description(text, "arm-only.urdf")
+    assert arm.name == "panda" and arm.joint_names == panda.joint_names
+    assert arm.ee_frame == ee_frame
+    for key in ("ddq_max_rad_s2", "dddq_max_rad_s3", "dq_max_rad_s", "tau_max_nm"):
+        assert np.array_equal(getattr(arm.limits, key), getattr(panda.limits, key)), key
+    assert np.array_equal(arm.home_q_rad, panda.home_q_rad)
 
 
 def test_joints_not_the_arms_are_one_line_naming_the_joint(files: dict[str, Path]) -> None:

@@ -38,7 +38,9 @@ rate to :data:`DEFAULT_DTAU_MAX_NM_S`, the home pose to the middle of each joint
 A recording's ``/robot_description`` names its arm (:func:`arm_for_description`): the
 URDF's arm joints are matched against the built-in arms' (by name, not by a
 ``panda_jointN`` pattern); a match takes the built-in's limits and home pose with the
-file's own URDF; no match is an arm of its own with the defaults.
+file's own URDF, and the built-in's end effector or, where the URDF has no such link
+(Franka's arm-only description ends at ``panda_link8``), the link the last arm joint's
+fixed joints lead to; no match is an arm of its own with the defaults.
 """
 
 from __future__ import annotations
@@ -424,12 +426,45 @@ def arm_for_description(text: str, source: str) -> Arm:
     links = {link.get("name") for link in root.findall("link")}
     for name in BUILTIN_ARMS:
         builtin = builtin_arm(name)
-        if set(builtin.joint_names) <= movable and builtin.ee_frame in links:
-            return arm_from_urdf_text(
-                text,
-                source=source,
-                ee_frame=builtin.ee_frame,
-                name=builtin.name,
-                overrides=_limit_values(builtin),
-            )
+        if not set(builtin.joint_names) <= movable:
+            continue
+        # The built-in's joints are the arm's, and so are its limits, whatever the URDF
+        # carries after them: without the built-in's end-effector link (Franka's arm-only
+        # description ends at panda_link8, with no hand) the end effector is the link
+        # the last arm joint's fixed joints lead to.
+        ee = builtin.ee_frame
+        if ee not in links:
+            ee = _fixed_tip(root, _child_of(root, builtin.joint_names[-1]))
+        arm = arm_from_urdf_text(
+            text, source=source, ee_frame=ee, name=builtin.name,
+            overrides=_limit_values(builtin),
+        )  # fmt: skip
+        if arm.joint_names == builtin.joint_names:
+            return arm
     return arm_from_urdf_text(text, source=source)
+
+
+def _child_of(root: ET.Element, joint_name: str) -> str:
+    """The child link of a joint ("" when the URDF has no such joint)."""
+    for joint in root.findall("joint"):
+        if joint.get("name") == joint_name and (child := joint.find("child")) is not None:
+            return child.get("link", "")
+    return ""
+
+
+def _fixed_tip(root: ET.Element, link: str) -> str:
+    """The link reached from ``link`` down its fixed joints, while there is one way on."""
+    fixed = [j for j in root.findall("joint") if j.get("type") == "fixed"]
+    seen = {link}
+    while True:
+        onward = [
+            child.get("link", "")
+            for j in fixed
+            if (parent := j.find("parent")) is not None
+            and parent.get("link") == link
+            and (child := j.find("child")) is not None
+        ]
+        if len(onward) != 1 or onward[0] in seen:
+            return link
+        link = onward[0]
+        seen.add(link)
