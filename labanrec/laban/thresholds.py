@@ -20,7 +20,7 @@ each person's range differs. How the table holds for it:
 
 - Less smooth: a hand's tremor and sensor noise twice the largest published size
   (:mod:`labanrec.laban.hand_noise`), added to the six recordings with five seeds, moves
-  the measured traversal speed by at most 0.007 m/s, the straightness by at most 0.006,
+  the measured traversal speed by at most 0.001 m/s, the straightness by at most 0.006,
   the retreats' straightness by at most 0.002, joint 7's range by at most 0.23 degrees
   and the waypoint count not at all: inside every uncertainty band (0.02 m/s, 0.03,
   0.03, 0.25 degrees, 0.5 waypoints), and no label changes. A sub-movement boundary
