@@ -270,3 +270,24 @@ def test_message_indexes_that_disagree_with_the_chunk_are_errors(
         with pytest.raises(RecordingFormatError, match=message) as info:
             reader(target)
         assert "\n" not in str(info.value) and str(target) in str(info.value)
+
+
+@pytest.mark.parametrize(("key", "flipped"), [(b"expression", b"uxpression"),
+                                              (b'"effort"', b'"eff/rt"')])  # fmt: skip
+def test_a_damaged_metadata_key_is_refused_not_ignored(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], key: bytes, flipped: bytes
+) -> None:
+    """A flipped bit in a key of the session record (top level, or inside the expression)
+    is a damaged file: every stage refuses it naming the record and the key (exit 2).
+    Annotate had found no expression there, checked nothing and exited 0."""
+    data = SOURCE.read_bytes()
+    start = data.index(b"labanrec.session")
+    at = data.index(key, start)
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(data[:at] + flipped + data[at + len(key) :])
+    with pytest.raises(RecordingFormatError, match=r"labanrec\.session metadata is damaged"):
+        read_recording(damaged)
+    assert main(["annotate", str(damaged), "--no-write"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(damaged) in err
+    assert "the key" in err and ("is missing" in err or "unknown key" in err)

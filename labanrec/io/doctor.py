@@ -27,6 +27,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
 from labanrec.errors import InputError, LabanrecError, NotMcapError, RecordingFormatError
 from labanrec.io import cdr
 from labanrec.io.channel_reader import MAGIC
+from labanrec.io.metadata_keys import METADATA_SCHEMAS
 from labanrec.io.recover import LostChunk, ReadStopped, salvage_records
 from labanrec.io.ros2msg import SCHEMA_DIR
 from labanrec.io.trajectory import (
@@ -38,13 +39,6 @@ from labanrec.io.trajectory import (
 from labanrec.robot.arm import Arm
 from labanrec.robot.arms import arm_for_description
 
-METADATA_SCHEMAS = {
-    "labanrec.session": "labanrec.session.schema.json",
-    "labanrec.annotation": "labanrec.annotation.schema.json",
-    "labanrec.retime": "labanrec.retime.schema.json",
-    "labanrec.replay": "labanrec.replay.schema.json",
-    "labanrec.import": "labanrec.import.schema.json",
-}
 GAP_FACTOR = 5.0
 
 

@@ -25,6 +25,7 @@ from mcap.summary import Summary
 from labanrec.errors import InputError
 from labanrec.io import cdr, mcapfile
 from labanrec.io.channel_reader import first_joint_names, read_channel
+from labanrec.io.metadata_keys import check_metadata_keys
 from labanrec.io.trajectory import (
     JointTrajectory,
     carries_arm_joints,
@@ -349,6 +350,7 @@ def read_recording(
     trajectory = load_trajectory(path, topic=topic, joints=joints, arm=chosen, summary=found,
                                  held_topic=held)  # fmt: skip
     metadata = mcapfile.read_metadata(path)
+    check_metadata_keys(metadata, Path(path))
     waypoints, names = waypoints_of(metadata)
     return Recording(
         path=path,
