@@ -9,6 +9,7 @@ import errno
 import json
 import os
 import shutil
+import stat
 import struct
 import subprocess
 import threading
@@ -271,11 +272,24 @@ def test_exception_in_context_aborts(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
-def test_keyboard_interrupt_keeps_a_valid_file(tmp_path: Path) -> None:
-    """Ctrl-C inside the with block finishes the file with what was written, then re-raises."""
-    out = tmp_path / "take.mcap"
+def test_keyboard_interrupt_leaves_nothing_of_a_derived_file(tmp_path: Path) -> None:
+    """A file made from another (an import, a recovery, a retime): Ctrl-C inside the with
+    block leaves nothing, neither the output nor its temporary file (a recovery cut short
+    had left a valid file of part of the log under the output's name)."""
+    out = tmp_path / "recovered.mcap"
     stamps, position, _ = _joint_data(50)
     with pytest.raises(KeyboardInterrupt), RecordingWriter(out) as writer:
+        writer.write_joint_states("/joint_states", stamps[:30], PANDA, position[:30])
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_keyboard_interrupt_keeps_a_valid_file(tmp_path: Path) -> None:
+    """A take (``keep_if_interrupted``): Ctrl-C inside the with block finishes the file
+    with what was written, then re-raises."""
+    out = tmp_path / "take.mcap"
+    stamps, position, _ = _joint_data(50)
+    with pytest.raises(KeyboardInterrupt), RecordingWriter(out, keep_if_interrupted=True) as writer:
         writer.write_joint_states("/joint_states", stamps[:30], PANDA, position[:30])
         raise KeyboardInterrupt
     assert sorted(p.name for p in tmp_path.iterdir()) == ["take.mcap"]
@@ -993,3 +1007,14 @@ def test_block_writer_transforms_match_pinocchio() -> None:
     sign = np.where(np.sum(rotation * expected_r, axis=-1, keepdims=True) < 0, -1.0, 1.0)
     np.testing.assert_allclose(rotation * sign, expected_r, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(rotation, axis=-1), 1.0, atol=1e-12)
+
+
+def test_an_output_that_is_no_regular_file_is_refused_even_with_force(tmp_path: Path) -> None:
+    """A FIFO (or a device) at the output path is not replaced by a file with --force (a
+    run against /dev/null had replaced it); nothing is written."""
+    fifo = tmp_path / "pipe.mcap"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="not a regular file"):
+        RecordingWriter(fifo, force=True)
+    assert stat.S_ISFIFO(fifo.lstat().st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe.mcap"]

@@ -190,6 +190,8 @@ def limit_ratios(samples: Samples, path: Path, limits: JointLimits) -> dict[str,
 
 
 def _check_target(output: Path, force: bool, *, folder: bool = False) -> None:
+    if output.exists() and not (output.is_file() or output.is_dir()):
+        raise InputError(mcapfile.NOT_A_REGULAR_FILE, path=output)
     if output.exists() or output.is_symlink():
         if not force:
             raise OutputExistsError("already exists; pass --force to overwrite it", path=output)

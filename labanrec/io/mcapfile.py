@@ -147,10 +147,19 @@ def _log_time(value: int, what: str = "log_time_ns") -> int:
     return stamp
 
 
+NOT_A_REGULAR_FILE = (
+    "is not a regular file (a device, a FIFO, a socket): outputs are written only to "
+    "regular files, never through --force into one of these; nothing written"
+)
+"""The refusal of an output path that exists and is neither a file nor a folder."""
+
+
 def _check_output(path: Path, force: bool) -> Path:
     """Check that ``path`` may be written, before anything is created; return its folder."""
     if path.is_dir():
         raise InputError("is a directory, not a recording file", path=path)
+    if path.exists() and not path.is_file():
+        raise InputError(NOT_A_REGULAR_FILE, path=path)
     if (path.exists() or path.is_symlink()) and not force:
         raise OutputExistsError("already exists; pass --force to overwrite it", path=path)
     parent = path.absolute().parent
@@ -655,9 +664,11 @@ class RecordingWriter:
     """Writes one MCAP recording; use it as a context manager.
 
     On leaving the ``with`` block normally the recording is finished and moved to ``path``;
-    on an exception it is aborted and nothing is left behind, except on
-    :class:`KeyboardInterrupt`, where it is finished (so Ctrl-C keeps a valid file with
-    everything written so far) before the interrupt goes on.
+    on an exception it is aborted and nothing is left behind. On
+    :class:`KeyboardInterrupt` it is aborted too, unless made with ``keep_if_interrupted``:
+    then it is finished (a take cut short by Ctrl-C keeps a valid file with everything
+    recorded so far) before the interrupt goes on. A file made from another (an import,
+    a recovery, a retime, an annotated copy) is whole or not written.
 
     Example::
 
@@ -669,6 +680,7 @@ class RecordingWriter:
         path: Output file.
         force: Overwrite ``path`` if it exists.
         chunk_size: Uncompressed size at which a chunk is closed, bytes.
+        keep_if_interrupted: Finish the file, not abort it, on KeyboardInterrupt.
 
     Raises:
         OutputExistsError: ``path`` exists and ``force`` is false.
@@ -678,9 +690,13 @@ class RecordingWriter:
             batch writer knows.
     """
 
-    def __init__(self, path: Path | str, *, force: bool = False, chunk_size: int = 1 << 20) -> None:
+    def __init__(
+        self, path: Path | str, *, force: bool = False, chunk_size: int = 1 << 20,
+        keep_if_interrupted: bool = False,
+    ) -> None:  # fmt: skip
         self._path = Path(path)
         self._force = force
+        self._keep_if_interrupted = keep_if_interrupted
         self._folder = _check_output(self._path, force)
         self._temp_path, self._file = self._create_temp()
         self._state: Literal["open", "finished", "aborted"] = "open"
@@ -1332,8 +1348,9 @@ class RecordingWriter:
         exc: BaseException | None,
         traceback: TracebackType | None,
     ) -> None:
-        """Finish on success or KeyboardInterrupt, abort on any other exception."""
-        if exc_type is None or issubclass(exc_type, KeyboardInterrupt):
+        """Finish on success (or KeyboardInterrupt, if kept then), else abort."""
+        interrupted = exc_type is not None and issubclass(exc_type, KeyboardInterrupt)
+        if exc_type is None or (interrupted and self._keep_if_interrupted):
             self.finish()
         else:
             self.abort()

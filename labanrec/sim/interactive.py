@@ -92,7 +92,9 @@ def record_interactive(config: RecordConfig, *, max_duration_s: float = 600.0) -
     model.tendon_stiffness[ids.hand_tendon] = 0.0  # the mouse replaces the virtual hand
     model.tendon_damping[ids.hand_tendon] = 0.0
     data.mocap_pos[ids.hand_mocap] = (0.0, 0.0, -5.0)  # out of sight, out of the mouse's way
-    writer = RecordingWriter(config.output, force=config.force)  # refuses before the window
+    writer = RecordingWriter(  # refuses before the window
+        config.output, force=config.force, keep_if_interrupted=True
+    )
     take = _Take()
     try:
         viewer = mujoco.viewer.launch_passive(

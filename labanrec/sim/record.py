@@ -224,7 +224,7 @@ def record(
     """
 
     wall0 = time.perf_counter()
-    writer = RecordingWriter(config.output, force=config.force)
+    writer = RecordingWriter(config.output, force=config.force, keep_if_interrupted=True)
     if session is None:
         try:
             session = TeachingSession(config.expression, seed=config.seed, arm=config.arm)
