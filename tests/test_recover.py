@@ -60,7 +60,7 @@ def test_sigkill_mid_recording_is_recovered(tmp_path: Path) -> None:
     assert doctor(tmp_path / "saved.mcap").clean
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_interrupted_recording_is_a_valid_file(tmp_path: Path, sig: signal.Signals) -> None:
     out = tmp_path / "take.mcap"
     take = _start_recording(out)

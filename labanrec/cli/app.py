@@ -702,11 +702,12 @@ def _stopping_the_simulation() -> Iterator[None]:
     def handler(signum: int, frame: object) -> None:
         if stopping:  # a second Ctrl-C while the stop is made and the log finished: ignored
             return
+        _SIGNALLED.append(signum)
         if not request_stop():
             raise KeyboardInterrupt(f"signal {signum}")
         stopping.append(signum)
 
-    before = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    before = {sig: signal.signal(sig, handler) for sig in STOP_SIGNALS}
     try:
         yield
     finally:
@@ -902,16 +903,28 @@ def demo(output_dir: Path, seed: int, force: bool, quiet: bool, no_video: bool) 
         sys.exit(1)
 
 
-def _terminate_like_interrupt() -> None:
-    """SIGTERM finishes the output file cleanly, as Ctrl-C (SIGINT) does."""
+STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+"""Ctrl-C, SIGTERM and SIGHUP (the terminal or the ssh session closed) all interrupt."""
+
+_SIGNALLED: list[int] = []
+"""The stop signals received during :func:`main` (a module import they cut short raises
+an ImportError, not the KeyboardInterrupt: it is an interruption all the same)."""
+
+
+def _terminate_like_interrupt() -> dict[int, Any]:
+    """SIGTERM and SIGHUP interrupt as Ctrl-C (SIGINT) does: the output is finished
+    cleanly, or nothing is left. Returns the handlers before (none off the main thread)."""
 
     if threading.current_thread() is not threading.main_thread():
-        return
+        return {}
 
     def handler(signum: int, frame: object) -> None:
+        _SIGNALLED.append(signum)
         raise KeyboardInterrupt(f"signal {signum}")
 
-    signal.signal(signal.SIGTERM, handler)
+    return {sig: signal.signal(sig, handler) for sig in STOP_SIGNALS}
 
 
 def _import_hint(exc: NotMcapError) -> str:
@@ -951,7 +964,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (callable from tests)."""
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
-    _terminate_like_interrupt()
+    _SIGNALLED.clear()
+    before = _terminate_like_interrupt()
+    try:
+        return _run(args, debug)
+    finally:
+        for sig, old in before.items():
+            signal.signal(sig, old)
+
+
+def _run(args: list[str], debug: bool) -> int:
+    """The command's exit code, every error one line (see :func:`main`)."""
     try:
         cli.main(args=args, prog_name="labanrec", standalone_mode=False)
     except click.exceptions.Abort:
@@ -982,6 +1005,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # a bug, not bad input: still one line unless --debug
         if debug:
             traceback.print_exc()
+        if _SIGNALLED:  # e.g. an extension module's import cut short by Ctrl-C
+            click.echo("labanrec: interrupted", err=True)
+            return EXIT_INTERRUPTED
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         click.echo(
             f"labanrec: internal error: {type(exc).__name__}: {detail} (run with --debug)",
