@@ -15,6 +15,7 @@ from labanrec.io import mcapfile
 from labanrec.io.mcapfile import RecordingWriter
 from labanrec.io.ros2msg import SCHEMA_DIR
 from tests.conftest import RECORDINGS
+from tests.incli import run
 from tests.test_annotate_cli import _bad_files, _write_joint_file
 
 JOINT_STATE_MSG = (SCHEMA_DIR / "ros2msg" / "sensor_msgs__msg__JointState.msg").read_bytes()
@@ -301,3 +302,21 @@ def test_a_log_outside_the_position_limits_is_refused_with_a_fix_that_works(
     # Further than a measured overshoot (0.011 rad) is refused by retime too.
     assert main(["retime", str(beyond), "--speed", "0.5", "-o", str(out), "--force"]) == 2
     assert "0.011 rad above its limit -0.0698" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["retime", "replay"])
+def test_limits_too_small_to_plan_with_are_one_line_not_an_internal_error(
+    tmp_path: Path, command: str
+) -> None:
+    """A limits file of 1e-9 rad/s: Ruckig's binding raised a ValueError for its result
+    code -101 (a timing longer than it can plan), reported as an internal error (exit 3).
+    Now a refusal, one line naming the file, and nothing written."""
+    limits = tmp_path / "tiny.yaml"
+    limits.write_text("dq_max_rad_s: 1e-9\n")
+    out = tmp_path / "out.mcap"
+    extra = ["--speed", "0.5"] if command == "retime" else []
+    ran = run(command, str(RECORDINGS / "happy.mcap"), "-o", str(out), "--robot", "panda",
+              "--limits", str(limits), *extra)  # fmt: skip
+    assert ran.returncode in (1, 2), ran.stderr
+    assert "internal error" not in ran.stderr and len(ran.stderr.strip().splitlines()) == 1
+    assert "happy.mcap" in ran.stderr and not out.exists()

@@ -286,7 +286,7 @@ def ruckig_move(
         trajectory = Trajectory(dof)
         try:
             last = otg.calculate(inp, trajectory)
-        except RuckigError:
+        except (RuckigError, ValueError):  # ValueError: a result code without a name
             last = Result.Error
             continue
         if last in (Result.Working, Result.Finished):
@@ -327,7 +327,7 @@ def _calculate_stop(otg: Ruckig, inp: InputParameter, trajectory: Trajectory) ->
     """Plan the stop of ``inp`` into ``trajectory``, or InputError."""
     try:
         result = otg.calculate(inp, trajectory)
-    except RuckigError as exc:
+    except (RuckigError, ValueError) as exc:  # ValueError: a result code without a name
         raise InputError(f"a safety stop cannot be planned from this state ({exc})") from None
     if result not in (Result.Working, Result.Finished):
         raise InputError(f"a safety stop cannot be planned from this state ({result})")

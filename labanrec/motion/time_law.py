@@ -54,7 +54,14 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from ruckig import DurationDiscretization, InputParameter, Result, Ruckig, Trajectory
+from ruckig import (
+    DurationDiscretization,
+    InputParameter,
+    Result,
+    Ruckig,
+    RuckigError,
+    Trajectory,
+)
 from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d
 
@@ -378,10 +385,20 @@ def _ruckig_profile(
     if minimum_s is not None:
         inp.minimum_duration = minimum_s
     trajectory = Trajectory(1)
-    result = otg.calculate(inp, trajectory)
+    result = _calculate(otg, inp, trajectory)
     if result not in (Result.Working, Result.Finished):
         raise InputError(f"Ruckig could not plan a segment ({result})")
     return trajectory
+
+
+def _calculate(otg: Ruckig, inp: InputParameter, trajectory: Trajectory) -> Any:
+    """Ruckig's result, or the reason it gave none: its Python binding raises a
+    ValueError for a result code it has no name for (-101, a trajectory longer than it
+    can time: limits a million times too small), RuckigError for bad input."""
+    try:
+        return otg.calculate(inp, trajectory)
+    except (RuckigError, ValueError) as exc:
+        return f"no timing within these limits: {exc}"
 
 
 def _sample(trajectory: Any, n: int) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -1157,8 +1174,9 @@ def _bridge(
     inp.duration_discretization = DurationDiscretization.Discrete
     inp.minimum_duration = max(minimum_s - 0.25 / CONTROL_RATE_HZ, 0.0)
     trajectory = Trajectory(dof)
-    if otg.calculate(inp, trajectory) not in (Result.Working, Result.Finished):
-        raise InputError("Ruckig could not plan a rest between two movements")
+    result = _calculate(otg, inp, trajectory)
+    if result not in (Result.Working, Result.Finished):
+        raise InputError(f"Ruckig could not plan a rest between two movements ({result})")
     n = _steps(trajectory.duration)
     q, dq = np.empty((n, dof)), np.empty((n, dof))
     for k in range(n):
