@@ -596,6 +596,24 @@ def test_csv_export_at_another_rate(tmp_path: Path, shy: Any) -> None:
     np.testing.assert_allclose(table[::10, 1:8][:20], shy.trajectory.q_rad[::100][:20], atol=1e-9)
 
 
+@pytest.mark.parametrize("rate", ["1e9", "9000"])
+def test_export_at_a_rate_that_would_fill_the_memory_is_refused(
+    tmp_path: Path, rate: str, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    """--rate 1e9 allocated 57 GB (MemoryError, exit 3); a rate above 10 kHz, or one that
+    would make more than MAX_EXPORT_ROWS samples of the log, is a one-line refusal."""
+    from labanrec.io import exporters
+
+    out = tmp_path / "shy.csv"
+    if rate == "9000":  # under the rate's bound: the row count refuses it (14 s of shy)
+        monkeypatch.setattr(exporters, "MAX_EXPORT_ROWS", 100_000)
+    code = main(["export", str(SHY), "--to", "csv", "--rate", rate, "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "--rate" in err, err
+    assert not out.exists()
+
+
 def test_export_refuses_motion_beyond_the_limits(tmp_path: Path, log: dict[str, Any]) -> None:
     fast = tmp_path / "fast.csv"
     header = ",".join(["time_s", *(f"panda_joint{i}" for i in range(1, 8))])

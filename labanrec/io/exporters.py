@@ -117,11 +117,20 @@ def _recorded_velocity(recording: Recording) -> FloatArray | None:
     return velocity if np.all(np.isfinite(velocity)) else None
 
 
+MAX_RATE_HZ = 10_000.0
+"""The highest ``--rate`` of an export (a robot's controller runs at 1 kHz)."""
+MAX_EXPORT_ROWS = 20_000_000
+"""The most samples an export resampled with ``--rate`` may make (about 3 GB of arrays
+for a 7-joint arm: positions, velocities and accelerations), so a rate and a long log
+are refused before they fill the memory."""
+
+
 def samples_of(recording: Recording, rate_hz: float | None = None) -> Samples:
     """The arm joints of ``recording``: its own samples, or a spline on a grid at ``rate_hz``.
 
     Raises:
-        InputError: ``rate_hz`` is not positive.
+        InputError: ``rate_hz`` is not positive, above :data:`MAX_RATE_HZ`, or makes more
+            than :data:`MAX_EXPORT_ROWS` samples.
     """
     traj = recording.trajectory
     t, q = np.asarray(traj.time_s, dtype=np.float64), np.asarray(traj.q_rad, dtype=np.float64)
@@ -136,8 +145,14 @@ def samples_of(recording: Recording, rate_hz: float | None = None) -> Samples:
         return Samples(t, q, dq, ddq, names, traj.t0_ns, source)
     if not (rate_hz > 0 and np.isfinite(rate_hz)):
         raise InputError(f"--rate must be a positive number of Hz, got {rate_hz}")
-    spline = CubicSpline(t, q, axis=0)
+    if rate_hz > MAX_RATE_HZ:
+        raise InputError(f"--rate {rate_hz:g} Hz is above {MAX_RATE_HZ:g} Hz, ten times a "
+                         "robot controller's rate: no log carries motion that fine")  # fmt: skip
     n = int(np.floor(t[-1] * rate_hz + 1e-9)) + 1
+    if n > MAX_EXPORT_ROWS:
+        raise InputError(f"--rate {rate_hz:g} Hz makes {n} samples of this {t[-1]:.0f} s log, "
+                         f"more than {MAX_EXPORT_ROWS}: give a lower --rate")  # fmt: skip
+    spline = CubicSpline(t, q, axis=0)
     grid = np.arange(n) / rate_hz
     if grid[-1] < t[-1] - 1e-9:
         grid = np.append(grid, t[-1])  # the last sample, so the motion ends where it ends
