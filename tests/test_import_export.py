@@ -1246,3 +1246,24 @@ def test_velocities_a_driver_does_not_know_are_derived(tmp_path: Path, log: dict
     _, batch = mcapfile.read_joint_states(done)
     assert np.all(np.isfinite(batch.velocity))
     assert main(["info", str(done)]) == 0
+
+
+@pytest.mark.filterwarnings("error")  # a warning printed would be a second line
+@pytest.mark.parametrize("body", ["", "# nothing recorded\n"])
+def test_a_header_without_rows_is_one_line(
+    tmp_path: Path, body: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A CSV with its header and no rows: NumPy's "input contained no data" warning had
+    come first, two more lines on stderr."""
+    table = tmp_path / "h.csv"
+    table.write_text("time_s," + ",".join(f"panda_joint{i}" for i in range(1, 8)) + "\n" + body)
+    assert main(["import", str(table), "-o", str(tmp_path / "h.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a header and no rows" in err, err
+
+
+def test_degrees_is_refused_for_joint_state_messages(tmp_path: Path) -> None:
+    """--degrees on an MCAP (or a bag) had divided its radians by 57 at exit 0."""
+    with pytest.raises(InputError, match="--degrees is for a table or arrays"):
+        import_file(SHY, tmp_path / "d.mcap", ImportOptions(degrees=True))
+    assert not (tmp_path / "d.mcap").exists()

@@ -29,6 +29,7 @@ import json
 import math
 import re
 import struct
+import warnings
 import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -1068,8 +1069,10 @@ def read_table(path: Path, options: ImportOptions, delimiter: str | None) -> Epi
     if len(set(header)) != len(header):
         raise InputError("repeated column names in the header", path=path)
     try:
-        data = np.loadtxt(io.StringIO(text), delimiter=delimiter, skiprows=skip, ndmin=2,
-                          comments="#", dtype=np.float64)  # fmt: skip
+        with warnings.catch_warnings():  # "input contained no data": said below, in one line
+            warnings.simplefilter("ignore", UserWarning)
+            data = np.loadtxt(io.StringIO(text), delimiter=delimiter, skiprows=skip, ndmin=2,
+                              comments="#", dtype=np.float64)  # fmt: skip
     except ValueError as exc:
         detail = str(exc).strip().splitlines()[0]
         if "columns" in detail or "number of" in detail:
@@ -1456,6 +1459,9 @@ def read_source(path: str | Path, options: ImportOptions = ImportOptions()) -> I
             if given is not None:
                 raise InputError(f"{option} is for a table or arrays; a bag's messages carry "
                                  "their own stamps", path=path)  # fmt: skip
+        if options.degrees:  # a JointState's positions are radians by the message's definition
+            raise InputError("--degrees is for a table or arrays; a JointState message carries "
+                             "radians (sensor_msgs/msg/JointState)", path=path)  # fmt: skip
     if options.time_unit is not None and options.time_unit not in TIME_UNITS:
         raise InputError(f"--time-unit must be one of {', '.join(TIME_UNITS)}, got "
                          f"{options.time_unit!r}", path=path)  # fmt: skip
