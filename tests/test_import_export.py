@@ -1263,7 +1263,8 @@ def test_a_header_without_rows_is_one_line(
 
 
 def test_degrees_is_refused_for_joint_state_messages(tmp_path: Path) -> None:
-    """--degrees on an MCAP (or a bag) had divided its radians by 57 at exit 0."""
-    with pytest.raises(InputError, match="--degrees is for a table or arrays"):
+    """--degrees on an MCAP (or a bag) of radians had divided them by 57 at exit 0 (a log
+    whose positions read as degrees still takes it: tests/test_bad_input.py)."""
+    with pytest.raises(InputError, match="--degrees: the positions read as radians"):
         import_file(SHY, tmp_path / "d.mcap", ImportOptions(degrees=True))
     assert not (tmp_path / "d.mcap").exists()

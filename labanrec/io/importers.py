@@ -1459,9 +1459,6 @@ def read_source(path: str | Path, options: ImportOptions = ImportOptions()) -> I
             if given is not None:
                 raise InputError(f"{option} is for a table or arrays; a bag's messages carry "
                                  "their own stamps", path=path)  # fmt: skip
-        if options.degrees:  # a JointState's positions are radians by the message's definition
-            raise InputError("--degrees is for a table or arrays; a JointState message carries "
-                             "radians (sensor_msgs/msg/JointState)", path=path)  # fmt: skip
     if options.time_unit is not None and options.time_unit not in TIME_UNITS:
         raise InputError(f"--time-unit must be one of {', '.join(TIME_UNITS)}, got "
                          f"{options.time_unit!r}", path=path)  # fmt: skip
@@ -1479,11 +1476,25 @@ def read_source(path: str | Path, options: ImportOptions = ImportOptions()) -> I
     else:
         episodes = read_hdf5(path, options)
     if options.degrees:
+        if fmt in ("rosbag2", "rosbag1", "mcap"):
+            for episode in episodes:
+                _truly_degrees(path, episode)
         episodes = tuple(_in_radians(e) for e in episodes)
     else:
         for episode in episodes:
             _not_degrees(path, episode)
     return ImportedSource(path=path, format=fmt, episodes=episodes, options=options)
+
+
+def _truly_degrees(path: Path, episode: Episode) -> None:
+    """``--degrees`` on JointState messages, whose positions are radians by the message's
+    definition: only for a log whose positions do read as degrees (a driver that broke
+    the definition), never to divide a radian log by 57."""
+    if not looks_like_degrees(episode.q_rad):
+        most = float(np.max(np.abs(episode.q_rad))) if len(episode.q_rad) else 0.0
+        raise InputError(f"--degrees: the positions read as radians (at most {most:.3f}, under "
+                         "a turn; a JointState carries radians): import it without --degrees",
+                         path=path)  # fmt: skip
 
 
 def _not_degrees(path: Path, episode: Episode) -> None:
