@@ -106,6 +106,25 @@ def test_one_shortest_duration_for_speed_time_and_duration() -> None:
     assert answers[0] == pytest.approx(answers[1], rel=1e-9)
 
 
+@pytest.mark.parametrize("name", ["happy", "angry"])
+def test_the_shortest_duration_named_is_the_one_a_retime_gives(name: str) -> None:
+    """The shortest feasible duration a refusal names is what asking for it gives (to the
+    millisecond a segment), and anything shorter is refused naming the same duration. It
+    had been named 3 % above the fastest plan: a --duration between the two was met,
+    and one just under the fastest plan was met silently longer (happy 4.20 s: 4.22 s)."""
+    recording = read_recording(RECORDINGS / f"{name}.mcap")
+    with pytest.raises(InfeasibleRequest) as caught:
+        retime_trajectory(recording.trajectory, RetimeRequest(duration_s=0.3))
+    shortest_s = caught.value.shortest_s
+    result = retime_trajectory(recording.trajectory, RetimeRequest(duration_s=shortest_s))
+    periods_s = (len(result.segments) + 1) / 1000.0
+    assert shortest_s - periods_s <= result.duration_s <= shortest_s + periods_s
+    for under_s in (shortest_s - 0.02, 0.99 * shortest_s):
+        with pytest.raises(InfeasibleRequest) as refused:
+            retime_trajectory(recording.trajectory, RetimeRequest(duration_s=under_s))
+        assert refused.value.shortest_s == shortest_s
+
+
 def test_a_long_noisy_real_style_log_retimes(tmp_path: Path) -> None:
     """A 20 Hz kinesthetic-style log (pauses, reversals, encoder noise, stamp jitter, stale
     messages) retimes slower, its movements lasting as asked; asked too fast it is refused

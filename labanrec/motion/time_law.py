@@ -110,7 +110,10 @@ DURATION_TOLERANCE = 1.02
 """A Time request is met when the changed part lasts at most this much longer than asked."""
 
 SHORTEST_MARGIN = 1.03
-"""The shortest feasible duration reported is the fastest plan's, plus this margin."""
+"""The duration a --speed or --time refusal says its movements need keeping their
+proportions is the stretched plan's, plus this margin (the speed search starts from it).
+The shortest feasible duration itself is the fastest plan's, to the millisecond: asked for,
+it is what a retime gives."""
 
 KNOT_RATE_HZ = 100.0
 """Knot rate of the spline through the recorded path."""
@@ -1230,6 +1233,12 @@ def _allocate(src: _SourcePath, segments: list[Segment], total_s: float) -> list
             for i, s in enumerate(segments)]  # fmt: skip
 
 
+def _up_to_ms(duration_s: float) -> float:
+    """A duration rounded up to the millisecond it is printed in (so that asking for the
+    printed shortest duration gets it)."""
+    return math.ceil(duration_s * 1000.0 - 1e-6) / 1000.0
+
+
 def _feasible_ratios(ratios: dict[str, float]) -> bool:
     return max(ratios.values()) <= LIMIT_MARGIN
 
@@ -1427,7 +1436,14 @@ def _retimed(
     if request.duration_s is not None:
         asked = request.duration_s
     done = sum(s.duration_s for s in result.segments if s.changed)
-    if timed and done > DURATION_TOLERANCE * asked + 2.0 / CONTROL_RATE_HZ:
+    # A --duration is shared out exactly (each segment a whole number of control periods):
+    # met to a period a segment, never silently longer. A --time or --speed keeps the
+    # movements' proportions, met within DURATION_TOLERANCE.
+    periods_s = (sum(s.changed for s in result.segments) + 1) / CONTROL_RATE_HZ
+    allowed = asked + periods_s if request.duration_s is not None else (
+        DURATION_TOLERANCE * asked + 2.0 / CONTROL_RATE_HZ
+    )  # fmt: skip
+    if timed and done > allowed:
         planned = {(s.kind, s.index, s.src_start_s): s.duration_s for s in segments if s.changed}
         stretch = max(
             s.fastest_s / max(planned[(s.kind, s.index, s.src_start_s)], 1e-9)
@@ -1440,8 +1456,8 @@ def _retimed(
         # movements' proportions (--speed, --time) can get no nearer than its slowest
         # movement allows: that, and the largest feasible --speed, is the hint.
         part = [s for s in result.segments if s.changed or not request.movements]
-        shortest = SHORTEST_MARGIN * sum(s.fastest_s for s in part)
-        moving = SHORTEST_MARGIN * sum(s.fastest_s for s in part if s.kind == "movement")
+        shortest = _up_to_ms(sum(s.fastest_s for s in part))
+        moving = _up_to_ms(sum(s.fastest_s for s in part if s.kind == "movement"))
         hint = f" (its movements {moving:.3f} s)"
         largest = None
         if request.duration_s is None:
