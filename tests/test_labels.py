@@ -243,3 +243,36 @@ def test_a_light_weight_expression_is_recorded_light(tmp_path: Path) -> None:
     assert not protocol.strong and protocol.j7_range_deg > 10 and not protocol.violations
     strong = plan_hand(BUILTIN_EXPRESSIONS["shy"], dt_s=1e-3)
     assert strong.wrist_turn_rad is None
+
+
+@pytest.mark.parametrize(("ball", "screw"), [(-20.0, 20.0), (-20.0, 0.0), (-20.0, 10.0),
+                                             (-5.0, 30.0)])  # fmt: skip
+def test_every_tool_tilt_gets_one_shape_form_with_a_positive_margin(
+    ball: float, screw: float
+) -> None:
+    """The Shape Form cuts share every tilt among the forms: at each tilt exactly one form
+    has a positive margin (or none, on a cut). A Screw-like cut below the Ball cut's size
+    (screw_max_tool_tilt_deg = 0 or 10 against -20) had left tilts no form claimed, and
+    the label went by the forms' order with a negative margin (shy read Screw-like at
+    -0.02 with screw 0, and its check passed)."""
+    from labanrec.laban.annotate import form_margins
+    from labanrec.laban.thresholds import Thresholds
+
+    th = Thresholds(ball_max_tool_tilt_deg=ball, screw_max_tool_tilt_deg=screw)
+    for tilt in np.linspace(-90.0, 90.0, 721):
+        if min(abs(tilt - ball), abs(tilt - screw)) < 1e-9:
+            continue
+        for bend in (60.0, 100.0):
+            margins = form_margins(float(tilt), bend, th)
+            positive = [form for form, margin in margins.items() if margin > 0]
+            assert len(positive) == 1, (tilt, bend, margins)
+    shy = annotate(RECORDINGS / "shy.mcap", thresholds=Thresholds(screw_max_tool_tilt_deg=0.0))
+    assert shy.labels["shape_form"].margin > 0 or shy.labels["shape_form"].value != "screw-like"
+
+
+def test_a_ball_cut_above_the_screw_cut_is_refused() -> None:
+    from labanrec.errors import InputError
+    from labanrec.laban.thresholds import Thresholds
+
+    with pytest.raises(InputError, match="must be below screw_max_tool_tilt_deg"):
+        Thresholds(ball_max_tool_tilt_deg=10.0, screw_max_tool_tilt_deg=5.0)

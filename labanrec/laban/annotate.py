@@ -421,16 +421,19 @@ def form_margins(tilt_deg: float, bend_deg: float, th: Thresholds) -> dict[str, 
     """Signed margin (degrees) of each Shape Form for a tool tilt and a wrist bend.
 
     The forms are decided in turn: Ball-like when the tool tilts back past
-    ``ball_max_tool_tilt_deg``; Screw-like within ``screw_max_tool_tilt_deg`` of straight
-    down; tilted outwards, Wall-like when the wrist bend reaches ``wall_min_wrist_bend_deg``,
-    else Pin-like. A form's margin is the smallest of the margins of the decisions that
-    lead to it; the form with a positive margin is the label.
+    ``ball_max_tool_tilt_deg``; Screw-like from there up to ``screw_max_tool_tilt_deg``
+    out (at the defaults, within 20 degrees of straight down); tilted further out,
+    Wall-like when the wrist bend reaches ``wall_min_wrist_bend_deg``, else Pin-like. The
+    cuts share every tilt out among the forms, with no gap between them (a gap had given
+    a label with a negative margin, by the forms' order). A form's margin is the smallest
+    of the margins of the decisions that lead to it; the form with a positive margin is
+    the label.
     """
     outward = tilt_deg - th.screw_max_tool_tilt_deg
     return {
         "ball-like": th.ball_max_tool_tilt_deg - tilt_deg,
         "screw-like": min(
-            th.screw_max_tool_tilt_deg - abs(tilt_deg), tilt_deg - th.ball_max_tool_tilt_deg
+            th.screw_max_tool_tilt_deg - tilt_deg, tilt_deg - th.ball_max_tool_tilt_deg
         ),
         "wall-like": min(outward, bend_deg - th.wall_min_wrist_bend_deg),
         "pin-like": min(outward, th.wall_min_wrist_bend_deg - bend_deg),
@@ -460,7 +463,8 @@ def _shape_form_label(kin: D.Kinematics, th: Thresholds) -> tuple[Label, dict[st
     elif form in ("wall-like", "pin-like"):
         measured, threshold = bend, th.wall_min_wrist_bend_deg
         descriptor = "median wrist bend, arm to tool axis (deg)"
-    elif form == "ball-like":
+    elif form == "ball-like" or margins[form] == tilt - th.ball_max_tool_tilt_deg:
+        # Ball-like, or Screw-like nearer the Ball cut than its own
         measured, threshold, descriptor = tilt, th.ball_max_tool_tilt_deg, "median tool tilt (deg)"
     else:
         measured, threshold = tilt, th.screw_max_tool_tilt_deg

@@ -104,8 +104,11 @@ class Thresholds:
         ball_max_tool_tilt_deg: Shape Form. A tool axis tilted back towards the base by
             more than this from straight down (tilt below minus this) is Ball-like:
             the chain curls in on itself, the hand turned back to the body.
-        screw_max_tool_tilt_deg: Shape Form. A tool axis within +/- this of straight
-            down is Screw-like (the paper: the end effector facing downwards).
+        screw_max_tool_tilt_deg: Shape Form. A tool axis tilted outwards by at most
+            this from straight down, and not back past ``ball_max_tool_tilt_deg``, is
+            Screw-like (the paper: the end effector facing downwards). The two cuts
+            share the tilt out between the forms, with no gap: Ball-like below the
+            first, Screw-like up to the second, Wall-like or Pin-like beyond.
         wall_min_wrist_bend_deg: Shape Form. For a tool tilted outwards, the angle at
             the wrist between the arm (shoulder to wrist) and the tool axis at or
             above this is Wall-like (the arm raised, the hand bent over at 45 degrees
@@ -159,6 +162,12 @@ class Thresholds:
     def __post_init__(self) -> None:
         for f in fields(self):
             _check_value(f.name, getattr(self, f.name))
+        if not self.ball_max_tool_tilt_deg < self.screw_max_tool_tilt_deg:
+            raise InputError(
+                f"ball_max_tool_tilt_deg ({self.ball_max_tool_tilt_deg:g}) must be below "
+                f"screw_max_tool_tilt_deg ({self.screw_max_tool_tilt_deg:g}): Screw-like "
+                "lies between the two"
+            )
 
     def as_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
