@@ -1268,3 +1268,18 @@ def test_degrees_is_refused_for_joint_state_messages(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="--degrees: the positions read as radians"):
         import_file(SHY, tmp_path / "d.mcap", ImportOptions(degrees=True))
     assert not (tmp_path / "d.mcap").exists()
+
+
+def test_a_bag_said_compressed_that_is_not_is_one_line(tmp_path: Path) -> None:
+    """A rosbag2 whose metadata.yaml says zstd FILE compression over storage that is not
+    compressed: rosbags' zstd error had been an internal error (exit 3)."""
+    bag = tmp_path / "bag"
+    export_recording(SHY, "rosbag2", bag)
+    meta = bag / "metadata.yaml"
+    text = meta.read_text()
+    assert "compression_format: ''" in text and "compression_mode: ''" in text
+    meta.write_text(text.replace("compression_format: ''", "compression_format: zstd")
+                    .replace("compression_mode: ''", "compression_mode: FILE"))  # fmt: skip
+    with pytest.raises(InputError, match="cannot read the bag"):
+        import_file(bag, tmp_path / "b.mcap")
+    assert not (tmp_path / "b.mcap").exists()

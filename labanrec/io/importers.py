@@ -29,6 +29,7 @@ import json
 import math
 import re
 import struct
+import sys
 import warnings
 import zipfile
 from collections.abc import Callable, Mapping, Sequence
@@ -790,6 +791,11 @@ def _ros1_batch(
     )
 
 
+if sys.version_info >= (3, 14):  # the zstd rosbags decompresses a compressed bag with
+    from compression import zstd
+else:
+    from backports import zstd
+
 _BAG_ERRORS: tuple[type[BaseException], ...] = (
     AnyReaderError,
     Ros1ReaderError,
@@ -799,6 +805,7 @@ _BAG_ERRORS: tuple[type[BaseException], ...] = (
     KeyError,
     IndexError,
     struct.error,
+    zstd.ZstdError,  # a bag whose metadata.yaml says zstd over storage that is not
 )
 
 
