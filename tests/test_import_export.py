@@ -9,6 +9,7 @@ joint names.
 
 from __future__ import annotations
 
+import errno
 import json
 from pathlib import Path
 from typing import Any
@@ -1283,3 +1284,19 @@ def test_a_bag_said_compressed_that_is_not_is_one_line(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="cannot read the bag"):
         import_file(bag, tmp_path / "b.mcap")
     assert not (tmp_path / "b.mcap").exists()
+
+
+def test_an_export_onto_a_full_disk_names_its_output(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A CSV export onto a full disk said only "No space left on device"."""
+
+    def disk_full(*args: Any, **kwargs: Any) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savetxt", disk_full)
+    out = tmp_path / "shy.csv"
+    assert main(["export", str(SHY), "--to", "csv", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(out) in err and "No space left on device" in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []

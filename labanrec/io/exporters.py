@@ -225,6 +225,9 @@ def _atomic_file(output: Path) -> Iterator[Path]:
     try:
         yield temp
         os.replace(temp, output)
+    except OSError as exc:  # a full disk: named by the output, not by nothing at all
+        raise InputError(f"cannot write it ({exc.strerror or exc}); nothing written",
+                         path=output) from None  # fmt: skip
     finally:
         with contextlib.suppress(FileNotFoundError):
             temp.unlink()
@@ -332,6 +335,9 @@ def write_bag(samples: Samples, output: Path, storage: str) -> None:
         os.replace(bag, output)
     except WriterError as exc:
         raise InputError(f"cannot write the bag: {exc}", path=output) from None
+    except OSError as exc:  # a full disk: named by the output, not by nothing at all
+        raise InputError(f"cannot write the bag ({exc.strerror or exc}); nothing written",
+                         path=output) from None  # fmt: skip
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
