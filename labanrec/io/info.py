@@ -11,7 +11,7 @@ from labanrec.errors import JointLayoutChanged, RecordingFormatError
 from labanrec.io import mcapfile
 from labanrec.io.channel_reader import read_joint_state_groups
 from labanrec.io.recording import joint_topic, resolve_arm, robot_description_of
-from labanrec.io.trajectory import infer_arm, merge_same_joints
+from labanrec.io.trajectory import infer_arm, merge_same_joints, message_times_ns
 from labanrec.robot.arm import Arm
 
 
@@ -58,6 +58,10 @@ class RecordingInfo:
             the built-in arm the joint names match), or None.
         joints_topic: The JointState topic of ``joints`` (``--topic``, else as
             :func:`~labanrec.io.recording.joint_topic` picks it).
+        joints_duration_s: How long the joint stream lasts on the clock the stages time
+            it by (``header.stamp`` where the stamps increase, else the log time:
+            :func:`~labanrec.io.trajectory.message_times_ns`), or None without one.
+        joints_clock: That clock ("header.stamp" or "log time"), or "".
     """
 
     path: Path
@@ -71,6 +75,8 @@ class RecordingInfo:
     metadata_names: tuple[str, ...]
     arm: Arm | None = None
     joints_topic: str = "/joint_states"
+    joints_duration_s: float | None = None
+    joints_clock: str = ""
 
     @property
     def duration_s(self) -> float:
@@ -113,9 +119,14 @@ def recording_info(
     topic = joint_topic(path, topic, types, arm=arm, summary=found)
     arm = resolve_arm(path, robot_description_of(path, types), arm, topic=topic, channels=types)
     batches = []
+    timed: tuple[float | None, str] = (None, "")
     if any(c.topic == topic for c in channels):
         try:
-            batches = [mcapfile.read_joint_states(path, topic)[1]]
+            log_ns, batch = mcapfile.read_joint_states(path, topic)
+            batches = [batch]
+            if len(batch) > 1:
+                _, times_ns, clock = message_times_ns(batch.stamps_ns, log_ns)
+                timed = (float(times_ns[-1] - times_ns[0]) / 1e9, clock)
         except JointLayoutChanged:  # publishers sharing the topic: each kind's joints
             groups = read_joint_state_groups(path, topic, summary=found)
             if len(groups) < 2:
@@ -157,6 +168,8 @@ def recording_info(
         metadata_names=tuple(metadata),
         arm=arm,
         joints_topic=topic,
+        joints_duration_s=timed[0],
+        joints_clock=timed[1],
     )
 
 
@@ -170,6 +183,14 @@ def format_info(info: RecordingInfo) -> str:
         f"End:               {info.end_s:.3f} s",
         f"Messages:          {info.message_count}",
     ]
+    stamped = info.joints_duration_s
+    if (
+        info.joints_clock == "header.stamp"
+        and stamped is not None
+        and (abs(stamped - info.duration_s) > 0.001 * max(info.duration_s, 1.0))
+    ):  # the stages' clock is not the log time's: say the duration they see
+        lines.insert(3, f"Joints' duration:  {stamped:.3f} s by header.stamp, the clock the "
+                        f"stages time {info.joints_topic} by")  # fmt: skip
     if info.expression is not None:
         e = info.expression
         effort = e.get("effort", {})
