@@ -192,3 +192,18 @@ def test_a_log_of_another_format_is_refused_naming_its_import(
                    f"csv: import it first (labanrec import {csv} -o log.mcap)"), err  # fmt: skip
     assert main(["doctor", str(_wrong_magic(tmp_path))]) == 1
     assert capsys.readouterr().out.splitlines()[0].endswith(": 1 problem")
+
+
+def test_a_damaged_summary_section_is_a_problem(tmp_path: Path) -> None:
+    """A bit flipped in the summary section (its statistics, indexes): doctor had called
+    the file clean (exit 0), its summary CRC unchecked, and info then could not read it."""
+    data = bytearray((RECORDINGS / "angry.mcap").read_bytes())
+    summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 29 + 9)[0]
+    assert doctor(RECORDINGS / "angry.mcap").clean
+    data[summary_start + 100] ^= 0x04
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    report = doctor(damaged)
+    assert not report.clean
+    assert any("the summary section is damaged" in p for p in report.problems), report.problems
+    assert main(["doctor", str(damaged)]) == 1

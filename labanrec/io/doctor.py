@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import functools
 import json
+import struct
+import zlib
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -209,9 +211,41 @@ def doctor(path: str | Path) -> DoctorReport:
     for cid, payloads in scan.joint_payloads.items():
         _check_joints(report, scan.channels[cid].topic, payloads, described)
     _check_metadata(report, scan.metadata)
+    _check_summary_crc(report, path)
     if scan.statistics is not None:
         _check_indexes(report, path)
     return report
+
+
+FOOTER_BYTES = 1 + 8 + 8 + 8 + 4
+"""An MCAP footer record: opcode, length, summary_start, summary_offset_start, summary_crc."""
+
+
+def _check_summary_crc(report: DoctorReport, path: Path) -> None:
+    """The footer's summary CRC (MCAP: a CRC32 of every byte from the summary section's
+    start to the footer's summary_crc field): a damaged summary (its indexes, its
+    statistics) is a problem, not a clean file that the stages then cannot read."""
+    size = path.stat().st_size
+    if size < len(MAGIC) * 2 + FOOTER_BYTES:
+        return
+    with open(path, "rb") as stream:
+        stream.seek(size - len(MAGIC) - FOOTER_BYTES)
+        footer = stream.read(FOOTER_BYTES)
+        if footer[0] != 0x02:
+            return  # no footer where it belongs: the scan has said so
+        summary_start, _offsets, crc = struct.unpack_from("<QQI", footer, 9)
+        end = size - len(MAGIC) - 4
+        if crc == 0 or summary_start == 0 or not len(MAGIC) <= summary_start <= end:
+            return  # no CRC written, no summary section
+        stream.seek(summary_start)
+        found = 0
+        for _ in range(0, end - summary_start, 1 << 20):
+            found = zlib.crc32(stream.read(min(1 << 20, end - stream.tell())), found)
+    if found != crc:
+        report.problems.append(
+            f"the summary section is damaged (its CRC {found:#010x}, the footer's {crc:#010x}):"
+            " its indexes and statistics cannot be trusted; try labanrec recover"
+        )
 
 
 def _check_schemas(report: DoctorReport, channels: dict[int, Any], schemas: dict[int, Any]) -> None:
