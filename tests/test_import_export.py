@@ -1300,3 +1300,23 @@ def test_an_export_onto_a_full_disk_names_its_output(
     err = capsys.readouterr().err
     assert str(out) in err and "No space left on device" in err and err.count("\n") == 1
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("text", "said"),
+    [("0,0,0,0,0,0,0,0\n0.1,0,0,0,0,0,0,0\n", "the first row is numbers, not a header"),
+     ("time_s,a,a,b\n0,1,2,3\n", "repeated column names in the header: a")],
+)  # fmt: skip
+def test_a_table_without_its_header_says_so(tmp_path: Path, text: str, said: str) -> None:
+    """A CSV without a header row had been refused as 'repeated column names' (its first
+    row of zeros); a repeated name is now named."""
+    table = tmp_path / "log.csv"
+    table.write_text(text)
+    with pytest.raises(InputError, match=said):
+        import_file(table, tmp_path / "log.mcap")
+
+
+def test_import_of_a_device_says_it_is_not_a_file(tmp_path: Path) -> None:
+    """/dev/zero (a FIFO, a device) had been 'no such file'."""
+    with pytest.raises(InputError, match="is not a regular file"):
+        import_file(Path("/dev/zero"), tmp_path / "x.mcap")

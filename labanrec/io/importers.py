@@ -243,8 +243,11 @@ def detect_format(path: Path) -> str:
         if (path / "metadata.yaml").is_file():
             return "rosbag2"
         raise InputError("is a folder without metadata.yaml (not a rosbag2 bag)", path=path)
-    if not path.is_file():
+    if not path.exists():
         raise InputError("no such file", path=path)
+    if not path.is_file():
+        raise InputError("is not a regular file (a device, a FIFO, a socket): import reads "
+                         "logs from files", path=path)  # fmt: skip
     try:
         with open(path, "rb") as stream:
             head = stream.read(4096)
@@ -1046,6 +1049,14 @@ def read_mcap(path: Path, options: ImportOptions) -> Episode:
 # ---------------------------------------------------------------------- tables
 
 
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
 def _table_header(path: Path, text: str, delimiter: str | None) -> tuple[list[str], int]:
     lines = text.splitlines()
     for k, line in enumerate(lines):
@@ -1073,8 +1084,13 @@ def read_table(path: Path, options: ImportOptions, delimiter: str | None) -> Epi
         if ";" in first and "," not in first:
             delimiter = ";"
     header, skip = _table_header(path, text, delimiter)
+    if _is_number(header[0]):
+        raise InputError("the first row is numbers, not a header naming the columns (e.g. "
+                         "time_s,panda_joint1,...,panda_joint7)", path=path)  # fmt: skip
     if len(set(header)) != len(header):
-        raise InputError("repeated column names in the header", path=path)
+        repeated = sorted({h for h in header if header.count(h) > 1})
+        raise InputError(f"repeated column names in the header: {', '.join(repeated)}",
+                         path=path)  # fmt: skip
     try:
         with warnings.catch_warnings():  # "input contained no data": said below, in one line
             warnings.simplefilter("ignore", UserWarning)
