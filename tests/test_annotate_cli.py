@@ -288,3 +288,17 @@ def test_an_empty_expect_or_joints_and_a_shape_of_none(shy: Path, tmp_path: Path
 
     expression = load_expression_file(plain)
     assert expression.shape.quality is None and expression.shape.directional is None
+
+
+def test_a_joint_named_twice_is_named(tmp_path: Path) -> None:
+    """JointState names panda_joint1..6 then panda_joint1 again: the error said joint 7
+    was missing, not that joint 1 was named twice."""
+    from labanrec.errors import InputError
+    from labanrec.io.recording import read_recording
+
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "angry.mcap")
+    names = [f"panda_joint{i}" for i in range(1, 7)] + ["panda_joint1"]
+    path = tmp_path / "twice.mcap"
+    _write_joint_file(path, names, batch.position[:, :7], batch.stamps_ns)
+    with pytest.raises(InputError, match="name panda_joint1 more than once"):
+        read_recording(path)

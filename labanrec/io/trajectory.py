@@ -226,9 +226,13 @@ def match_arm_joints(
         arm: The arm (None: :func:`infer_arm`, else the default arm).
 
     Raises:
-        InputError: an arm joint is missing (the message names it).
+        InputError: an arm joint is missing (the message names it), or a name repeats.
     """
     found = ", ".join(names) or "(none)"
+    repeated = sorted({n for n in names if list(names).count(n) > 1})
+    if repeated:  # which of the two is the joint? neither can be read as it
+        raise InputError(f"the messages name {', '.join(repeated)} more than once "
+                         f"({found}): a JointState names each joint once")  # fmt: skip
     if arm is None:
         arm = infer_arm(names) or default_arm()
     if mapping is not None:
