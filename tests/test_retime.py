@@ -362,3 +362,17 @@ def test_a_rest_that_replaces_recorded_motion_is_said(tmp_path: Path) -> None:
     ran = run("retime", str(RECORDINGS / "angry.mcap"), "--speed", "1", "-o",
               str(tmp_path / "six.mcap"))  # fmt: skip
     assert ran.returncode == 0 and "  rest " not in ran.stdout
+
+
+def test_a_pace_that_reads_as_the_other_time_is_noted(tmp_path: Path) -> None:
+    """--duration 30 on Angry (Sudden): the file is still checked as Sudden and reads
+    Sustained; retime says so (it had said nothing, and annotate then failed the file)."""
+    out = tmp_path / "angry.30.mcap"
+    ran = run("retime", str(RECORDINGS / "angry.mcap"), "--duration", "30", "-o", str(out))
+    assert ran.returncode == 0, ran.stderr
+    assert "note: at this pace its Time reads sustained" in ran.stdout, ran.stdout
+    assert "still checked as sudden" in ran.stdout
+    assert not annotate(out).passed
+    ran = run("retime", str(RECORDINGS / "angry.mcap"), "--speed", "0.9", "-o",
+              str(tmp_path / "angry.09.mcap"))  # fmt: skip
+    assert ran.returncode == 0 and "note:" not in ran.stdout

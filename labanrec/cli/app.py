@@ -495,6 +495,25 @@ def retime(
                 f"{segment.src_end_s - segment.src_start_s:.2f} s -> {segment.duration_s:.2f} s "
                 f"({segment.flow}, {len(segment.waypoint_params) + 2} waypoints)"
             )
+    if request.time is None and (duration_s is not None or speed is not None):
+        _note_the_pace(target)
+
+
+def _note_the_pace(target: Path) -> None:
+    """A --speed or --duration changes the pace, not the Time the file is checked against
+    (``--time`` asks for one): say so where the new pace reads as the other Time, before
+    ``annotate`` fails the file for it."""
+    from labanrec.laban.annotate import annotate  # lazy: start-up cost
+
+    for violation in annotate(target).violations:
+        if violation.feature == "time":
+            click.echo(
+                f"  note: at this pace its Time reads {violation.measured_label} "
+                f"({violation.measured:.3f} m/s, threshold {violation.threshold:g}); it is "
+                f"still checked as {violation.expected}, the expression's, so annotate fails "
+                f"it (--time {violation.measured_label} instead retimes it to a "
+                f"{violation.measured_label} pace and checks it as that)"
+            )
 
 
 @cli.command()
