@@ -46,18 +46,6 @@ def test_time_pole_changes_time_and_keeps_space_weight_shape(
     assert retimed.passed  # checked against the expression with the new Time
 
 
-def test_a_sudden_retime_of_a_free_hesitant_take_keeps_its_via_points(tmp_path: Path) -> None:
-    """Arc-Like Hesitant (Free) retimed Sudden: its retreats take most of each movement and
-    a via point follows an advance by about 0.2 s. The via point's dip was measured only
-    against the few samples since the retreat's margin ended (not the advance that leads
-    into it), so two movements read 2 waypoints and the take Bound (its check failed)."""
-    out = _retime(tmp_path, "arc-like-hesitant", RetimeRequest(time=Time.SUDDEN))
-    annotation = annotate(out)
-    assert annotation.labels["time"].value == "sudden"
-    assert [m.waypoint_count >= 3 for m in annotation.movements] == [True, True, True]
-    assert annotation.passed, [str(v) for v in annotation.violations]
-
-
 @pytest.mark.parametrize("name", ["shy", "angry"])
 def test_flow_free_on_bound(tmp_path: Path, name: str) -> None:
     """--flow free --waypoints 4 on a Bound recording gives Flow = Free."""

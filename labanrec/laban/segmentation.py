@@ -299,11 +299,7 @@ def via_points(
     with its advance, plus a short margin). In each segment, a local speed minimum is a
     boundary when it is below ``submovement_dip_ratio`` of the speed reached on both
     sides of it (since the previous boundary, and until the segment's end), both of
-    which must be real strokes (``submovement_min_peak_ratio`` of the peak). A segment
-    after a retreat is reached since the advance won the lost ground back: the margin
-    keeps boundaries out of the advance's end, not its speed out of the stroke on (a
-    quick movement's via point can follow an advance by 0.2 s: a Sudden retime of
-    Arc-Like Hesitant).
+    which must be real strokes (``submovement_min_peak_ratio`` of the peak).
     """
     speed = kin.speed_m_s[start : end + 1]
     if len(speed) < 5:
@@ -311,7 +307,6 @@ def via_points(
     margin = max(int(round(0.15 / kin.dt_s)), 1)
     excluded = np.zeros(len(speed), dtype=bool)
     lookback = max(int(round(0.4 / kin.dt_s)), 1)
-    won_back = [min(r.advance_end - start, len(speed) - 1) for r in retreats]
     for r in retreats:
         # The episode begins where the forward motion halted before backing off: the
         # slowest sample in the second before the retreat is detected.
@@ -327,7 +322,7 @@ def via_points(
     _, valleys = _peaks_and_valleys(speed)
     out: list[int] = []
     for a, b in _runs(~excluded):
-        since = max([w for w in won_back if a - margin - 1 <= w < a], default=a)
+        since = a
         for v in (v for v in valleys if a < v < b):
             left = float(np.max(speed[since : v + 1]))
             right = float(np.max(speed[v : b + 1]))

@@ -276,20 +276,6 @@ class _Segment:
         fine = np.linspace(0.0, 1.0, 512)
         return float(np.sum(np.linalg.norm(np.diff(self.at(fine), axis=0), axis=1)))
 
-    def chord_progress(self, share: FloatArray) -> FloatArray:
-        """Progress along the chord (the ``s`` of :meth:`at`) where the hand has come
-        ``share`` (0 to 1) of the path's length: the stroke's clock runs along the path,
-        so the hand's speed is the stroke's, not quickened where the arcs cross the chord
-        and slowed at their crests (dips of the weave's own). The chord's progress itself
-        where there are no arcs."""
-        if self.bulge_m == 0.0:
-            return share
-        fine = np.linspace(0.0, 1.0, 2049)
-        steps = np.linalg.norm(np.diff(self.at(fine), axis=0), axis=1)
-        walked = np.concatenate([[0.0], np.cumsum(steps)]) / float(np.sum(steps))
-        result: FloatArray = np.interp(share, walked, fine)
-        return result
-
 
 def _segment(p0: FloatArray, p1: FloatArray, space: Space, table: TeachingTable) -> _Segment:
     """Space: Direct movements follow the chord, Indirect ones weave across it."""
@@ -453,7 +439,7 @@ def _movement(
         PlanEvent("retreat", label, start_s + b, start_s + b + table.retreat_back_s)
         for b in back_starts_s
     ]
-    progress = segment.chord_progress(_progress(tau, breaks, table.via_speed_ratio))
+    progress = _progress(tau, breaks, table.via_speed_ratio)
     depth_per_progress = table.retreat_depth_m / chord_m
     s = progress - h * depth_per_progress
     offset: FloatArray = np.zeros((n, 3))
