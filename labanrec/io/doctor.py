@@ -297,17 +297,18 @@ def _check_joints(
         report.problems.append(f"{topic}: non-finite joint positions")
         return
     times = np.array([t for t, _ in payloads], dtype=np.int64)
-    steps = np.diff(times)
+    # The times the stages read (the stamps where they increase, put back in their order
+    # where messages were swapped, else the log times): gaps are judged on them (a
+    # recorder that receives in bursts makes gaps of log time the samples do not have),
+    # and where they repeat or go back, every stage refuses the file.
+    _, read, clock = message_times_ns(batch.stamps_ns, times)
+    steps = np.diff(read)
     if len(steps) and np.median(steps) > 0:
         gaps = int(np.sum(steps > GAP_FACTOR * np.median(steps)))
         if gaps:
             report.problems.append(
-                f"{topic}: {gaps} gaps longer than {GAP_FACTOR:.0f} median steps"
+                f"{topic}: {gaps} gaps longer than {GAP_FACTOR:.0f} median steps (by {clock})"
             )
-    # The times the stages read (the stamps where they increase, put back in their order
-    # where messages were swapped, else the log times): where they repeat or go back, every
-    # stage refuses the file.
-    _, read, _ = message_times_ns(batch.stamps_ns, times)
     back = int(np.sum(np.diff(read) <= 0))
     if back:
         report.problems.append(
