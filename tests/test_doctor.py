@@ -8,14 +8,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
 from labanrec.cli import main
 from labanrec.io import cdr
 from labanrec.io.doctor import doctor
-from labanrec.io.mcapfile import RecordingWriter
+from labanrec.io.mcapfile import RecordingWriter, read_joint_states
 from tests.conftest import RECORDINGS
+from tests.imperfect_logs import write_log
 from tests.incli import run
 
 SOURCE = RECORDINGS / "happy.mcap"
@@ -209,48 +211,17 @@ def test_a_damaged_summary_section_is_a_problem(tmp_path: Path) -> None:
     assert main(["doctor", str(damaged)]) == 1
 
 
-def _stamped_file(path: Path, stamps_ns: list[int], log_ns: list[int]) -> None:
-    """/joint_states of angry's first positions, header stamps and log times as given
-    (mcap_ros2's own writer)."""
-    from mcap_ros2.writer import Writer as Ros2Writer
-
-    from labanrec.io.mcapfile import read_joint_states
-    from labanrec.io.ros2msg import SCHEMA_DIR
-
-    _, batch = read_joint_states(RECORDINGS / "angry.mcap")
-    with open(path, "wb") as stream:
-        writer = Ros2Writer(stream)
-        schema = writer.register_msgdef(
-            "sensor_msgs/msg/JointState",
-            (SCHEMA_DIR / "ros2msg" / "sensor_msgs__msg__JointState.msg").read_text(),
-        )
-        for k, (stamp, log) in enumerate(zip(stamps_ns, log_ns, strict=True)):
-            message = {
-                "header": {
-                    "stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9},
-                    "frame_id": "",
-                },
-                "name": [f"panda_joint{i}" for i in range(1, 8)],
-                "position": batch.position[k, :7].tolist(),
-                "velocity": [],
-                "effort": [],
-            }
-            writer.write_message(topic="/joint_states", schema=schema, message=message,
-                                 log_time=log, publish_time=log)  # fmt: skip
-        writer.finish()
-
-
 def test_gaps_are_judged_on_the_stages_clock(tmp_path: Path) -> None:
     """Even header stamps (1 ms) with log times received in bursts of 20, as a recorder
     can give them: the stages see no gap, and doctor had reported 99 of them (log time);
     a real gap in the stamps is still one."""
-    stamps = [k * 1_000_000 for k in range(2000)]
-    bursts = [(k // 20) * 20_000_000 + k % 20 for k in range(2000)]
-    even = tmp_path / "bursts.mcap"
-    _stamped_file(even, stamps, bursts)
+    _, batch = read_joint_states(RECORDINGS / "angry.mcap")
+    q = batch.position[:2000, :7]
+    stamps_s = np.arange(2000) * 0.001
+    bursts_s = (np.arange(2000) // 20) * 0.02 + (np.arange(2000) % 20) * 1e-9
+    even = write_log(tmp_path / "bursts.mcap", stamps_s, q, bursts_s)
     assert doctor(even).clean, doctor(even).problems
-    stamps[1000:] = [s + 50_000_000 for s in stamps[1000:]]
-    gap = tmp_path / "gap.mcap"
-    _stamped_file(gap, stamps, sorted(stamps))
+    stamps_s[1000:] += 0.05
+    gap = write_log(tmp_path / "gap.mcap", stamps_s, q)
     assert any("1 gaps longer than 5 median steps (by header.stamp)" in p
                for p in doctor(gap).problems)  # fmt: skip

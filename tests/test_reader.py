@@ -22,6 +22,7 @@ from labanrec.io.mcapfile import read_joint_states
 from labanrec.io.recording import read_recording
 from labanrec.io.trajectory import JointTrajectory, load_trajectory
 from tests.conftest import RECORDINGS
+from tests.imperfect_logs import write_log
 
 SOURCE = RECORDINGS / "angry.mcap"
 """The shortest shipped recording (14 chunks): a read that finds no damage reads all of it."""
@@ -294,33 +295,14 @@ def test_a_damaged_metadata_key_is_refused_not_ignored(
 
 
 def test_info_says_the_duration_the_stages_read_when_the_stamps_disagree(tmp_path: Path) -> None:
-    """Header stamps at twice the log times (written with mcap_ros2's own writer): the
+    """Header stamps at twice the log times (as ``ros2 bag record`` writes them): the
     stages time the joints by the stamps (15 s), and info, which gave only the log time's
     7.6 s, now says both."""
-    from mcap_ros2.writer import Writer as Ros2Writer
-
     from labanrec.io.info import format_info, recording_info
-    from labanrec.io.ros2msg import SCHEMA_DIR as MSGS
 
     log_ns, batch = read_joint_states(SOURCE)
-    log_ns = log_ns[::10] - log_ns[0]
-    q = batch.position[::10, :7]
-    path = tmp_path / "stamps.mcap"
-    with open(path, "wb") as stream:
-        writer = Ros2Writer(stream)
-        schema = writer.register_msgdef(
-            "sensor_msgs/msg/JointState",
-            (MSGS / "ros2msg" / "sensor_msgs__msg__JointState.msg").read_text(),
-        )
-        for t_ns, row in zip(log_ns.tolist(), q, strict=True):
-            stamp = 2 * int(t_ns)
-            message = {"header": {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9},
-                                  "frame_id": ""},
-                       "name": [f"panda_joint{i}" for i in range(1, 8)],
-                       "position": row.tolist(), "velocity": [], "effort": []}  # fmt: skip
-            writer.write_message(topic="/joint_states", schema=schema, message=message,
-                                 log_time=int(t_ns), publish_time=int(t_ns))  # fmt: skip
-        writer.finish()
+    log_s = (log_ns[::10] - log_ns[0]) / 1e9
+    path = write_log(tmp_path / "stamps.mcap", 2 * log_s, batch.position[::10, :7], log_s)
     staged = read_recording(path).trajectory.time_s
     info = recording_info(path)
     assert info.joints_clock == "header.stamp"
