@@ -29,7 +29,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
 from labanrec.errors import InputError, LabanrecError, NotMcapError, RecordingFormatError
 from labanrec.io import cdr
 from labanrec.io.channel_reader import MAGIC
-from labanrec.io.metadata_keys import METADATA_SCHEMAS
+from labanrec.io.metadata_keys import METADATA_SCHEMAS, metadata_schema
 from labanrec.io.recover import LostChunk, ReadStopped, salvage_records
 from labanrec.io.ros2msg import SCHEMA_DIR
 from labanrec.io.trajectory import (
@@ -387,7 +387,7 @@ def _session_robot_problems(robot: dict[str, Any]) -> list[str]:
 @functools.cache
 def _validator(schema_file: str) -> Any:
     """The validator of one of schemas/json/ (the schema itself checked, once a process)."""
-    schema = json.loads((SCHEMA_DIR / "json" / schema_file).read_text())
+    schema = metadata_schema(schema_file)
     cls = jsonschema.validators.validator_for(schema)
     cls.check_schema(schema)
     return cls(schema)

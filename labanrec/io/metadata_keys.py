@@ -33,7 +33,8 @@ METADATA_SCHEMAS: Mapping[str, str] = {
 
 
 @functools.cache
-def _schema(schema_file: str) -> dict[str, Any]:
+def metadata_schema(schema_file: str) -> dict[str, Any]:
+    """A schema of schemas/json/, read once a process (never to be modified)."""
     loaded: dict[str, Any] = json.loads((SCHEMA_DIR / "json" / schema_file).read_text())
     return loaded
 
@@ -85,7 +86,7 @@ def check_metadata_keys(metadata: Mapping[str, Mapping[str, object]], path: Path
         record = metadata.get(name)
         if record is None:
             continue
-        schema = _schema(schema_file)
+        schema = metadata_schema(schema_file)
         problem = key_problem(record, schema, schema)
         if problem:
             raise RecordingFormatError(
