@@ -273,6 +273,72 @@ def test_message_indexes_that_disagree_with_the_chunk_are_errors(
         assert "\n" not in str(info.value) and str(target) in str(info.value)
 
 
+def _data_end_at(data: bytes) -> int:
+    """The offset of the DataEnd record: just before the summary (the footer's
+    summary_start), its opcode 0x0F."""
+    summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 29 + 9)[0]
+    assert data[summary_start - 13] == 0x0F
+    return int(summary_start) - 13
+
+
+def _without_data_crc(data: bytes) -> bytes:
+    """``data`` with its data section CRC zeroed (no CRC stored, as the MCAP spec allows)."""
+    out = bytearray(data)
+    struct.pack_into("<I", out, _data_end_at(data) + 9, 0)
+    return bytes(out)
+
+
+def test_a_changed_metadata_value_is_refused_by_the_data_section_crc(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One digit of a waypoint in the session record changed (line A's end at x 0.6 ->
+    0.9 m): the metadata lies outside the chunks, whose CRCs were the only ones checked, so
+    annotate read the changed waypoint as the take's own and exited 0. Now every stage
+    refuses the file by its data section's CRC (exit 2, one line), doctor names that one
+    problem (it had said "unreadable record" and "the file was not finished"), and recover
+    keeps the messages but says the record it copied may have changed (exit 1)."""
+    data = SOURCE.read_bytes()
+    at = data.index(b'"end_m":[0.6,', data.index(b"labanrec.session"))
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(data[:at] + b'"end_m":[0.9,' + data[at + 13 :])
+    with pytest.raises(RecordingFormatError, match=r"the data section is damaged"):
+        read_recording(damaged)
+    retimed = str(tmp_path / "r.mcap")
+    for command in (["annotate", str(damaged), "--no-write"], ["info", str(damaged)],
+                    ["retime", str(damaged), "--time", "sustained", "-o", retimed]):  # fmt: skip
+        assert main(command) == 2, command
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and str(damaged) in err, err
+        assert "the data section is damaged" in err, err
+    assert not (tmp_path / "r.mcap").exists()
+    from labanrec.io.doctor import doctor
+    from labanrec.io.recover import recover
+
+    report = doctor(damaged)
+    assert len(report.problems) == 1 and "data section is damaged" in report.problems[0]
+    assert doctor(SOURCE).clean
+    recovered = recover(damaged, tmp_path / "recovered.mcap")
+    assert not recovered.complete and "copied as it is" in recovered.damaged[0]
+    assert main(["recover", str(damaged), "-o", str(tmp_path / "again.mcap")]) == 1
+    # The same change with no CRC stored is not caught by a CRC (the stages read it).
+    unchecked = tmp_path / "unchecked.mcap"
+    unchecked.write_bytes(_without_data_crc(damaged.read_bytes()))
+    assert read_recording(unchecked).waypoints_m is not None
+
+
+def test_a_damaged_summary_is_refused_by_its_crc(tmp_path: Path) -> None:
+    """A bit flipped in the summary section (its indexes, statistics, channels): the stages
+    take the channels and chunk indexes from it, so they refuse it by the footer's summary
+    CRC, as doctor reports it."""
+    data = bytearray(SOURCE.read_bytes())
+    summary_start = _data_end_at(bytes(data)) + 13
+    data[summary_start + 100] ^= 0x04
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    with pytest.raises(RecordingFormatError, match=r"the summary section is damaged"):
+        read_recording(damaged)
+
+
 @pytest.mark.parametrize(("key", "flipped"), [(b"expression", b"uxpression"),
                                               (b'"effort"', b'"eff/rt"')])  # fmt: skip
 def test_a_damaged_metadata_key_is_refused_not_ignored(
@@ -280,12 +346,14 @@ def test_a_damaged_metadata_key_is_refused_not_ignored(
 ) -> None:
     """A flipped bit in a key of the session record (top level, or inside the expression)
     is a damaged file: every stage refuses it naming the record and the key (exit 2).
-    Annotate had found no expression there, checked nothing and exited 0."""
+    Annotate had found no expression there, checked nothing and exited 0. The file's data
+    section CRC is zeroed, as a writer that stores none (rosbag2's) leaves it, so that the
+    keys' own check is what refuses it (with the CRC, the CRC does first)."""
     data = SOURCE.read_bytes()
     start = data.index(b"labanrec.session")
     at = data.index(key, start)
     damaged = tmp_path / "damaged.mcap"
-    damaged.write_bytes(data[:at] + flipped + data[at + len(key) :])
+    damaged.write_bytes(_without_data_crc(data[:at] + flipped + data[at + len(key) :]))
     with pytest.raises(RecordingFormatError, match=r"labanrec\.session metadata is damaged"):
         read_recording(damaged)
     assert main(["annotate", str(damaged), "--no-write"]) == 2

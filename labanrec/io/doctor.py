@@ -1,21 +1,20 @@
 """``labanrec doctor``: check a file's structure and content, and say what is wrong.
 
-Structure: the magic at both ends, every record readable, every chunk's CRC, a summary
-section with statistics whose message counts match the messages found, chunk indexes
-that point at chunks. Content: every channel's schema present (and, for the ROS 2 types
-labanrec writes, identical to ``schemas/ros2msg``), log times that do not go backwards
-within a channel, no gaps in a JointState stream longer than five median steps, joint
-positions finite and inside their arm's limits (its /robot_description's, else the
-built-in arm the joint names match), and labanrec's metadata valid against its JSON Schema
-(``schemas/json``). Exit 0 when clean, 1 when problems were found.
+Structure: the magic at both ends, every record readable, every chunk's CRC, the data and
+summary sections' CRCs, a summary section with statistics whose message counts match the
+messages found, chunk indexes that point at chunks. Content: every channel's schema
+present (and, for the ROS 2 types labanrec writes, identical to ``schemas/ros2msg``), log
+times that do not go backwards within a channel, no gaps in a JointState stream longer
+than five median steps, joint positions finite and inside their arm's limits (its
+/robot_description's, else the built-in arm the joint names match), and labanrec's
+metadata valid against its JSON Schema (``schemas/json``). Exit 0 when clean, 1 when
+problems were found.
 """
 
 from __future__ import annotations
 
 import functools
 import json
-import struct
-import zlib
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +28,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
 from labanrec.errors import InputError, LabanrecError, NotMcapError, RecordingFormatError
 from labanrec.io import cdr
 from labanrec.io.channel_reader import MAGIC
+from labanrec.io.integrity import section_crcs
 from labanrec.io.metadata_keys import METADATA_SCHEMAS, metadata_schema
 from labanrec.io.recover import LostChunk, ReadStopped, salvage_records
 from labanrec.io.ros2msg import SCHEMA_DIR
@@ -211,41 +211,26 @@ def doctor(path: str | Path) -> DoctorReport:
     for cid, payloads in scan.joint_payloads.items():
         _check_joints(report, scan.channels[cid].topic, payloads, described)
     _check_metadata(report, scan.metadata)
-    _check_summary_crc(report, path)
+    _check_section_crcs(report, path)
     if scan.statistics is not None:
         _check_indexes(report, path)
     return report
 
 
-FOOTER_BYTES = 1 + 8 + 8 + 8 + 4
-"""An MCAP footer record: opcode, length, summary_start, summary_offset_start, summary_crc."""
-
-
-def _check_summary_crc(report: DoctorReport, path: Path) -> None:
-    """The footer's summary CRC (MCAP: a CRC32 of every byte from the summary section's
-    start to the footer's summary_crc field): a damaged summary (its indexes, its
-    statistics) is a problem, not a clean file that the stages then cannot read."""
-    size = path.stat().st_size
-    if size < len(MAGIC) * 2 + FOOTER_BYTES:
+def _check_section_crcs(report: DoctorReport, path: Path) -> None:
+    """The data and summary sections' CRCs (:mod:`labanrec.io.integrity`): a changed record
+    outside the chunks (a metadata value) or a damaged summary (its indexes, its
+    statistics) is a problem, not a clean file whose stages then read something else."""
+    try:
+        crcs = section_crcs(path)
+    except OSError as exc:
+        report.problems.append(f"cannot read the file to check its CRCs: {exc}")
         return
-    with open(path, "rb") as stream:
-        stream.seek(size - len(MAGIC) - FOOTER_BYTES)
-        footer = stream.read(FOOTER_BYTES)
-        if footer[0] != 0x02:
-            return  # no footer where it belongs: the scan has said so
-        summary_start, _offsets, crc = struct.unpack_from("<QQI", footer, 9)
-        end = size - len(MAGIC) - 4
-        if crc == 0 or summary_start == 0 or not len(MAGIC) <= summary_start <= end:
-            return  # no CRC written, no summary section
-        stream.seek(summary_start)
-        found = 0
-        for _ in range(0, end - summary_start, 1 << 20):
-            found = zlib.crc32(stream.read(min(1 << 20, end - stream.tell())), found)
-    if found != crc:
-        report.problems.append(
-            f"the summary section is damaged (its CRC {found:#010x}, the footer's {crc:#010x}):"
-            " its indexes and statistics cannot be trusted; try labanrec recover"
-        )
+    for crc in crcs:
+        if crc.ok:
+            report.notes.append(f"the {crc.section} section's CRC matches")
+        else:
+            report.problems.append(crc.problem())
 
 
 def _check_schemas(report: DoctorReport, channels: dict[int, Any], schemas: dict[int, Any]) -> None:

@@ -64,6 +64,7 @@ from labanrec.errors import InputError, NotMcapError, OutputExistsError, Recordi
 from labanrec.io import bounds, cdr, channel_reader, ros2msg
 from labanrec.io.cdr import JointStateBatch
 from labanrec.io.channel_reader import READ_ERRORS, read_failure
+from labanrec.io.integrity import check_section_crcs
 
 if TYPE_CHECKING:
     from mcap._chunk_builder import ChunkBuilder
@@ -1405,9 +1406,15 @@ def summary(path: Path | str) -> Summary:
     Returns:
         mcap's :class:`~mcap.summary.Summary`.
 
+    The footer's summary CRC is checked first (:mod:`labanrec.io.integrity`): the stages
+    take the channels and chunk indexes from it.
+
     Raises:
-        RecordingFormatError: The file is missing, not MCAP, corrupt, or has no summary.
+        RecordingFormatError: The file is missing, not MCAP, corrupt, its summary fails its
+            CRC, or it has no summary.
     """
+    if Path(path).is_file():
+        check_section_crcs(path, ("summary",))
     return _with_reader(path, lambda reader: _summary_of(reader, path))
 
 
@@ -1441,17 +1448,23 @@ def read_metadata(path: Path | str) -> dict[str, dict[str, object]]:
     Args:
         path: The recording.
 
+    The metadata records lie outside the chunks, whose CRCs the message readers check: the
+    file's data section CRC is checked too (:func:`labanrec.io.integrity.check_section_crcs`),
+    so a changed value is an error, not the take's own.
+
     Returns:
         Record name -> key -> value. If several records share a name, the last one wins.
 
     Raises:
-        RecordingFormatError: The file is unreadable or a labanrec value is not JSON text.
+        RecordingFormatError: The file is unreadable, a section fails its CRC, or a labanrec
+            value is not JSON text.
     """
     records: list[Metadata] = _with_reader(
         path,
         lambda reader: _bounded_metadata(reader, path),
         record_size_limit=bounds.METADATA_RECORD_MAX_BYTES,
     )
+    check_section_crcs(path, ("data",))
     result: dict[str, dict[str, object]] = {}
     for record in records:
         values: dict[str, object] = {}

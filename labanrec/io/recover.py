@@ -26,6 +26,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_strea
 
 from labanrec.errors import InputError, NotMcapError
 from labanrec.io.channel_reader import MAGIC, chunk_messages
+from labanrec.io.integrity import section_crcs
 from labanrec.io.mcapfile import RecordingWriter, check_derived_output
 
 MAX_RECORD_BYTES = 1 << 31
@@ -73,7 +74,11 @@ class _SalvageReader(StreamReader):
 def stream_reader(stream: BinaryIO) -> StreamReader:
     """The reader :func:`salvage_records` reads with: :class:`_SalvageReader`, or mcap's
     own ``StreamReader`` where the internals it relies on are not there."""
-    options: dict[str, Any] = {"emit_chunks": True, "validate_crcs": True,
+    # validate_crcs=False: with emit_chunks, mcap's reader would check only the data
+    # section's CRC, and raise at DataEnd after every record was read (doctor then saw
+    # no summary); chunk_contents checks each chunk's CRC, labanrec.io.integrity the
+    # sections'.
+    options: dict[str, Any] = {"emit_chunks": True, "validate_crcs": False,
                                "record_size_limit": MAX_RECORD_BYTES}  # fmt: skip
     reader = _SalvageReader(stream, **options)
     if callable(getattr(StreamReader, "_read_record", None)) and hasattr(reader, "_stream"):
@@ -161,6 +166,9 @@ class RecoveryReport:
         chunks_lost: (start_ns, end_ns, why) of each chunk skipped.
         stopped: Why reading stopped before the end of the file ("" when it did not).
         metadata: Metadata records saved.
+        damaged: What the source's section CRCs say is damaged
+            (:mod:`labanrec.io.integrity`): a failed data section CRC means a record outside
+            the chunks (a metadata value) may have changed, and was copied as it is.
     """
 
     source: Path
@@ -170,6 +178,7 @@ class RecoveryReport:
     chunks_lost: list[tuple[int, int, str]] = field(default_factory=list)
     stopped: str = ""
     metadata: int = 0
+    damaged: list[str] = field(default_factory=list)
 
     @property
     def saved(self) -> int:
@@ -177,7 +186,7 @@ class RecoveryReport:
 
     @property
     def complete(self) -> bool:
-        return not self.stopped and not self.chunks_lost
+        return not self.stopped and not self.chunks_lost and not self.damaged
 
     def as_dict(self) -> dict[str, object]:
         return {
@@ -200,6 +209,7 @@ class RecoveryReport:
             ],
             "stopped": self.stopped,
             "metadata_records": self.metadata,
+            "damaged": list(self.damaged),
         }
 
 
@@ -233,6 +243,13 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
     check_derived_output(source, output, force=force)
     expected = _expected_counts(source)
     report = RecoveryReport(source, output)
+    report.damaged = [
+        f"its data section fails its CRC ({crc.computed:#010x}, stored {crc.stored:#010x}): "
+        "a record outside the chunks (metadata, attachment, schema, channel) may have "
+        "changed, and was copied as it is: check it against the original"
+        for crc in section_crcs(source)
+        if not crc.ok and crc.section == "data"
+    ]
     schemas: dict[int, Any] = {}
     written: dict[int, int] = {}
     pending: dict[int, Any] = {}
@@ -317,4 +334,5 @@ def format_report(report: RecoveryReport) -> str:
     if report.stopped:
         lines.append(f"  reading stopped: {report.stopped}")
     lines.append(f"  metadata records: {report.metadata}")
+    lines.extend(f"  source damaged: {why}" for why in report.damaged)
     return "\n".join(lines)
