@@ -1187,6 +1187,49 @@ def test_a_table_in_degrees_is_refused_and_a_row_without_a_time_dropped(
     assert mcapfile.read_metadata(done)["labanrec.import"]["dropped_non_finite"] == 2
 
 
+def test_fingers_in_millimetres_are_held_open_by_import_and_refused_by_the_stages(
+    tmp_path: Path, log: dict[str, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A table whose finger columns are millimetres (20.0 for 20 mm, the Panda's fingers
+    open 0..0.04 m): import had taken them as metres (exit 0), doctor called the file
+    clean, and replay refused it in a 32 kB line of rates nested in one another, each
+    'inside the limits' and refused, ending in a retiming that was refused too. Now import
+    holds them open and says why (the import record too), doctor names them, and a stage
+    given such a file refuses it in one line naming the import that holds them open."""
+    t, q = log["t"], log["q"]
+    names = [f"panda_joint{i}" for i in range(1, 8)]
+    header = ",".join(["time", *names, "panda_finger_joint1", "panda_finger_joint2"])
+    table = tmp_path / "fingers_mm.csv"
+    table.write_text("\n".join([header] + [",".join([repr(float(a)), *(repr(float(x)) for x in b),
+                                                    "20.0", "20.0"])
+                                           for a, b in zip(t, q, strict=True)]) + "\n")  # fmt: skip
+    out = tmp_path / "imported.mcap"
+    assert main(["import", str(table), "-o", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "held at their default: panda_finger_joint1 at 20, outside its range 0..0.04" in said
+    record = mcapfile.read_metadata(out)["labanrec.import"]
+    assert "finger_position" in record["derived"] and "millimetres" in record["fingers_held"]
+    np.testing.assert_array_equal(_imported(out).finger_m, robot.FINGER_OPENING_M)
+    as_read = tmp_path / "as_read.mcap"
+    from labanrec.io.mcapfile import RecordingWriter
+
+    with RecordingWriter(as_read) as writer:
+        writer.write_joint_states("/joint_states", np.round(t * 1e9).astype(np.int64),
+                                  (*names, "panda_finger_joint1", "panda_finger_joint2"),
+                                  np.hstack([q, np.full((len(t), 2), 20.0)]))  # fmt: skip
+    assert any("panda_finger_joint1 at 20, outside its range" in p
+               for p in doctor(as_read).problems)  # fmt: skip
+    for command in (["replay", str(as_read), "--dry-run", "-o", str(tmp_path / "r.mcap")],
+                    ["annotate", str(as_read), "--no-write"]):  # fmt: skip
+        assert main(command) == 2, command
+        err = capsys.readouterr().err.strip()
+        assert err == (f"labanrec: error: {as_read}: panda_finger_joint1 at 20, outside its "
+                       "range 0..0.04 (logged in millimetres? labanrec import holds unusable "
+                       "fingers open)"), err  # fmt: skip
+    (again,) = import_file(as_read, tmp_path / "again.mcap")
+    assert read_recording(again).trajectory.finger_m.max() == robot.FINGER_OPENING_M
+
+
 def test_samples_a_driver_could_not_read_are_dropped(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -299,6 +299,27 @@ def test_a_rate_fix_says_the_contact_the_log_then_makes(tmp_path: Path) -> None:
     assert result.dry_run
 
 
+def test_a_torque_refusal_names_one_fix_each_candidate_checked_for_its_torques() -> None:
+    """Fingers 20 m open (millimetres read as metres, set here past the readers' check)
+    give torques beyond the limits at any rate: the rate search had checked each rate's
+    playback limits only, named it 'inside the limits', then found the torques refused at
+    it and quoted that refusal, with its own fix, nested 95 deep (32 kB). Now each rate is
+    planned whole, torques checked, and the refusal names one fix."""
+    from dataclasses import replace
+
+    from labanrec.motion.playback import plan_replay
+
+    trajectory = read_recording(RECORDINGS / "shy.mcap").trajectory
+    cut = trajectory.time_s <= 2.5
+    bad = replace(trajectory, time_s=trajectory.time_s[cut], q_rad=trajectory.q_rad[cut],
+                  finger_m=np.full((int(cut.sum()), 2), 20.0))  # fmt: skip
+    with pytest.raises(PreflightFailed) as info:
+        plan_replay(bad, ReplayOptions())
+    text = str(info.value)
+    assert "torque" in text and text.count("fix:") == 1 and len(text) < 600, text
+    assert "inside the limits" not in text.split("fix:")[1], text
+
+
 def test_a_log_into_the_floor_is_refused_before_anything_moves(tmp_path: Path) -> None:
     """The preflight looks for contacts in the whole command: the log's own motion into the
     floor is refused (exit 1, nothing written) at its log time, and the ``--until`` the

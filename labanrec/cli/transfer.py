@@ -92,6 +92,8 @@ def import_command(
             if record.get(key)
         ]  # fmt: skip
         notes = [f"dropped: {', '.join(dropped)}"] if dropped else []
+        if record.get("fingers_held"):
+            notes.append(f"the held joints held at their default: {record['fingers_held']}")
         if record.get("reordered"):
             notes.append(f"{record['reordered']} messages put back in their stamps' order")
         click.echo(f"wrote {path}" + (f" ({'; '.join(notes)})" if notes else ""))

@@ -33,6 +33,7 @@ from labanrec.io.metadata_keys import METADATA_SCHEMAS, metadata_schema
 from labanrec.io.recover import LostChunk, ReadStopped, salvage_records
 from labanrec.io.ros2msg import SCHEMA_DIR
 from labanrec.io.trajectory import (
+    held_outside_range,
     infer_arm,
     looks_like_degrees,
     match_arm_joints,
@@ -307,10 +308,15 @@ def _check_joints(
                             f"({', '.join(batch.names)})")  # fmt: skip
         return
     try:
-        arm, _ = match_arm_joints(batch.names, arm=robot_arm)
+        arm, held = match_arm_joints(batch.names, arm=robot_arm)
     except InputError as exc:
         report.notes.append(f"{topic}: {exc.message}")
         return
+    if len(held) == len(robot_arm.held_joints) and held:
+        outside = held_outside_range(batch.position[:, held], robot_arm)
+        if outside is not None:
+            report.problems.append(f"{topic}: {outside} (logged in millimetres? the stages "
+                                   "refuse it; labanrec import holds them open)")  # fmt: skip
     q = batch.position[:, arm]
     lim = robot_arm.limits
     low, high = q < lim.q_min_rad, q > lim.q_max_rad

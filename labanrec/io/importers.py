@@ -63,6 +63,7 @@ from labanrec.io.trajectory import (
     default_arm,
     held_at,
     held_joint_columns,
+    held_outside_range,
     infer_arm,
     looks_like_degrees,
     match_arm_joints,
@@ -174,6 +175,8 @@ class Episode:
         arm: The arm.
         finger_from: The topic the held joints were read from when not ``where`` (a
             gripper's own JointStates, interpolated to the arm's times), else None.
+        fingers_held: Why the source's held-joint positions were not taken (they are
+            held at their default, as for a source without them), else None.
         dropped_non_finite: Samples of the source dropped because their time or an arm
             joint's position was not finite (NaN, inf).
         dropped_duplicates: Messages dropped as copies of the one before (the same time
@@ -193,6 +196,7 @@ class Episode:
     t0_ns: int | None = None
     arm: Arm = field(default_factory=default_arm, repr=False)
     finger_from: str | None = None
+    fingers_held: str | None = None
     dropped_non_finite: int = 0
     dropped_duplicates: int = 0
     reordered: int = 0
@@ -380,12 +384,15 @@ def _checked(
             # A driver that does not know its velocities (NaN): derived from the positions,
             # as for a source without them (the import record's ``derived``).
             velocity = None
-    finger = None
+    finger, fingers_held = None, None
     if fingers is not None:
         finger = np.asarray(fingers, dtype=np.float64)
         held = len(robot.held_joints)
         if not held or finger.shape != (len(t), held) or not np.all(np.isfinite(finger)):
             finger = None  # unusable fingers are held open (and said so) rather than refused
+            fingers_held = "their positions are not finite" if held else None
+        elif (outside := held_outside_range(finger, robot)) is not None:
+            finger, fingers_held = None, f"{outside} (logged in millimetres?)"
     rate = (len(t) - 1) / float(t[-1] - t[0])
     if rate < MIN_RATE_HZ:
         # A bag's times are its messages' own; only a table's times can be misread.
@@ -407,6 +414,7 @@ def _checked(
         t0_ns=t0_ns,
         arm=robot,
         finger_from=finger_from if finger is not None else None,
+        fingers_held=fingers_held,
         dropped_non_finite=dropped,
         dropped_duplicates=duplicates,
     )
@@ -1565,6 +1573,7 @@ def import_metadata(source: ImportedSource, episode: Episode, sha256: str,
         "episode": episode.name or None,
         "read_from": episode.where or None,
         "fingers_read_from": episode.finger_from,
+        "fingers_held": episode.fingers_held,
         "source_joint_names": list(episode.source_joint_names),
         "joint_names": list(episode.arm.message_joint_names),
         "time_source": episode.time_source,

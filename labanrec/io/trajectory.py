@@ -42,7 +42,7 @@ from labanrec.io.channel_reader import (
     log_time_order,
     read_joint_state_groups,
 )
-from labanrec.robot.arm import Arm
+from labanrec.robot.arm import Arm, held_joint_ranges
 from labanrec.robot.arms import BUILTIN_ARMS, DEFAULT_ARM, builtin_arm
 
 FloatArray = npt.NDArray[np.floating[Any]]
@@ -496,13 +496,36 @@ def held_at(
                     axis=1).reshape(len(at), positions.shape[1])  # fmt: skip
 
 
+HELD_RANGE_SLACK = 0.1
+"""A held joint's position may pass its URDF range by this share of the range (a gripper's
+encoder reads a little past its stops) before it is refused."""
+
+
+def held_outside_range(fingers: FloatArray, arm: Arm) -> str | None:
+    """Where the held joints' positions (N, held) leave their URDF ranges by more than
+    :data:`HELD_RANGE_SLACK` of them: "NAME at X, outside its range LO..HI" (the first in
+    time), or None (fingers logged in millimetres read 1000 times too far open)."""
+    ranges = held_joint_ranges(arm)
+    if fingers.size == 0 or fingers.shape[1] != len(ranges):
+        return None
+    lo, hi = ranges[:, 0], ranges[:, 1]
+    slack = np.where(np.isfinite(hi - lo), HELD_RANGE_SLACK * (hi - lo), 0.0)
+    outside = (fingers < lo - slack) | (fingers > hi + slack)
+    if not outside.any():
+        return None
+    i, j = (int(k) for k in np.argwhere(outside)[0])
+    return (f"{arm.held_joint_names[j]} at {fingers[i, j]:g}, outside its range "
+            f"{lo[j]:g}..{hi[j]:g}")  # fmt: skip
+
+
 def _check_samples(
     time_s: FloatArray,
     q: FloatArray,
     source: str,
     fingers: FloatArray | None = None,
-    held_names: Sequence[str] = (),
+    arm: Arm | None = None,
 ) -> tuple[tuple[float, float], ...]:
+    held_names = () if arm is None else arm.held_joint_names
     if len(time_s) < 4:
         raise InputError(f"only {len(time_s)} joint samples (need at least 4)", path=source)
     bad = ~np.isfinite(q)
@@ -521,6 +544,10 @@ def _check_samples(
             "(labanrec import holds unusable fingers open)",
             path=source,
         )
+    outside = None if fingers is None or arm is None else held_outside_range(fingers, arm)
+    if outside is not None:
+        raise InputError(f"{outside} (logged in millimetres? labanrec import holds unusable "
+                         "fingers open)", path=source)  # fmt: skip
     steps = np.diff(time_s)
     if np.any(steps <= 0):
         k = int(np.argmax(steps <= 0))
@@ -565,7 +592,7 @@ def trajectory_from_arrays(
     if fingers.ndim != 2 or fingers.shape[0] != t.shape[0]:
         raise InputError(f"need held joint positions (N, held) for {len(t)} samples; got "
                          f"{fingers.shape}")  # fmt: skip
-    gaps = _check_samples(t, q[:, :dof], "arrays", fingers, arm.held_joint_names)
+    gaps = _check_samples(t, q[:, :dof], "arrays", fingers, arm)
     return JointTrajectory(
         time_s=t - t[0],
         q_rad=q[:, :dof].copy(),
@@ -772,7 +799,7 @@ def load_trajectory(
     elif finger.shape[1] == 0 and held_topic is not None and held_topic != topic:
         finger = _held_from(path, held_topic, arm, t_ns, clock, summary)
     time_s = (t_ns - t_ns[0]) / 1e9
-    gaps = _check_samples(time_s, q, str(path), finger, arm.held_joint_names)
+    gaps = _check_samples(time_s, q, str(path), finger, arm)
     return JointTrajectory(
         time_s=time_s,
         q_rad=q,

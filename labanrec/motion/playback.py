@@ -78,6 +78,7 @@ from labanrec.motion.smoothing import (
 from labanrec.motion.stream import (
     LIMIT_EPS,
     PLAN_SHARE,
+    TORQUE_SHARE,
     CommandStream,
     Preflight,
     PreflightFailed,
@@ -332,9 +333,10 @@ class OffTheLog(CheckFailed):
         )
 
 
-def _retime_fix(trajectory: JointTrajectory) -> str:
+def _retime_fix(trajectory: JointTrajectory, *, torque: bool = False) -> str:
     """The retiming that makes a log too fast to follow replay, checked to pass: the
-    largest ``--speed`` the retimer finds feasible, a little less."""
+    largest ``--speed`` the retimer finds feasible, a little less (``torque``: planned
+    whole, its torques checked too)."""
     # lazy: the retimer imports toppra (and SciPy), which the replay does not need
     from labanrec.motion.time_law import InfeasibleRequest, RetimeRequest, retime_trajectory
 
@@ -355,7 +357,10 @@ def _retime_fix(trajectory: JointTrajectory) -> str:
             retimed = retime_trajectory(trajectory, RetimeRequest(speed=speed))
         slow = replace(trajectory, time_s=retimed.time_s, q_rad=retimed.q_rad,
                        finger_m=retimed.finger_m, gaps_s=())  # fmt: skip
-        playback_command(slow, ReplayOptions(), suggest=False)
+        if torque:
+            plan_replay(slow, ReplayOptions(), suggest=False)
+        else:
+            playback_command(slow, ReplayOptions(), suggest=False)
     except (InputError, CheckFailed):
         return unknown
     return (
@@ -524,18 +529,21 @@ def _contact_at(trajectory: JointTrajectory, options: ReplayOptions) -> str:
     window that does not, or "" (it had named a --rate "checked to pass" that then
     collided)."""
     try:
-        plan = plan_replay(trajectory, options)
+        plan = plan_replay(trajectory, options, suggest=False)
         check_collision_free(PlaybackSim(plan.start_pose_rad, plan.finger_m, plan.arm), plan,
                              trajectory, options)  # fmt: skip
+    except (PreflightFailed, InputError):  # a PreflightFailed is a CheckFailed: first
+        return ""
     except CheckFailed as exc:
         return exc.message
-    except (PreflightFailed, InputError):
-        return ""
     return ""
 
 
-def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: PlaybackCommand) -> str:
-    """``labanrec replay FILE --rate R`` with the fastest R found to pass (or retime)."""
+def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: PlaybackCommand,
+              *, torque: bool = False) -> str:  # fmt: skip
+    """``labanrec replay FILE --rate R`` with the fastest R found to pass (or retime);
+    ``torque``: the refusal was the torques', so each rate tried is planned whole, its
+    torques checked (the playback's limits alone had named rates the torques refused)."""
     shares = limit_shares(command.q_rad, trajectory.arm)
     factor = min(
         1.0,
@@ -561,7 +569,10 @@ def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: Play
         if slower is None:
             return False
         try:
-            playback_command(trajectory, slower, suggest=False)
+            if torque:
+                plan_replay(trajectory, slower, suggest=False)
+            else:
+                playback_command(trajectory, slower, suggest=False)
         except (PreflightFailed, OffTheLog, TooLongToReplay):  # the memory may have shrunk
             return False
         return True
@@ -595,7 +606,7 @@ def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: Play
                 "memory than the replay may take: the rest in windows as long)"
             )
         return f"labanrec replay {trajectory.source} --rate {rate:g} ({checked})"
-    return _retime_fix(trajectory)  # too fast at any rate here: slowed along its path
+    return _retime_fix(trajectory, torque=torque)  # too fast at any rate: slowed along its path
 
 
 # ---------------------------------------------------------------- the plan
@@ -624,18 +635,36 @@ class ReplayPlan:
     arm: Arm
 
 
-def plan_replay(trajectory: JointTrajectory, options: ReplayOptions) -> ReplayPlan:
-    """The playback command, the whole stream around it, and its preflight.
+def plan_replay(
+    trajectory: JointTrajectory, options: ReplayOptions, *, suggest: bool = True
+) -> ReplayPlan:
+    """The playback command, the whole stream around it, and its preflight (``suggest``
+    False: a refusal names no searched fix, as when a fix's candidate is checked).
 
     Raises:
         PreflightFailed: the stream would exceed a limit.
         InputError: unusable options or log.
     """
-    planned = _plan_command(trajectory, options)
+    planned = _plan_command(trajectory, options, suggest=suggest)
     s = planned.command
     ff, gravity = feed_forward(s.q_rad, s.dq_rad_s, s.ddq_rad_s2, planned.finger_m,
                                trajectory.arm)  # fmt: skip
-    return _checked_plan(trajectory, options, planned, ff, gravity)
+    return _checked_plan(trajectory, options, planned, ff, gravity, suggest=suggest)
+
+
+def _held_still_fix(gravity_nm: FloatArray, arm: Arm) -> str:
+    """The fix when the arm's own weight alone needs more torque than the preflight allows
+    somewhere on the stream (no --rate or retiming lowers a torque needed at rest), or ""."""
+    lim = arm.limits
+    over = np.abs(gravity_nm) > TORQUE_SHARE * lim.tau_max_nm
+    if not over.any():
+        return ""
+    i, k = (int(x) for x in np.argwhere(over)[0])
+    return (
+        f"none by a slower replay: holding the arm still there needs {gravity_nm[i, k]:+.2f} Nm "
+        f"on {arm.joint_names[k]} (its weight, at t = {i * DT_S:.3f} s); check the arm's "
+        "model (its masses, its held joints) or give its torque limits (--limits)"
+    )
 
 
 @dataclass(frozen=True)
@@ -655,7 +684,9 @@ class _PlannedCommand:
     start_pose_rad: FloatArray
 
 
-def _plan_command(trajectory: JointTrajectory, options: ReplayOptions) -> _PlannedCommand:
+def _plan_command(
+    trajectory: JointTrajectory, options: ReplayOptions, *, suggest: bool = True
+) -> _PlannedCommand:
     """The first half of :func:`plan_replay`: the start pose, the playback command and the
     stream around it.
 
@@ -679,7 +710,7 @@ def _plan_command(trajectory: JointTrajectory, options: ReplayOptions) -> _Plann
             f"pose needs {START_POSE_ROOM_RAD:g} rad of room (the arm stopping there "
             "overshoots the command by its tracking error, past the limit)"
         )
-    playback = playback_command(trajectory, options)
+    playback = playback_command(trajectory, options, suggest=suggest)
     stream = plan_stream(playback, start_pose, loops=options.loops,
                          return_home=options.return_home, share=options.start_speed,
                          arm=arm)  # fmt: skip
@@ -700,9 +731,11 @@ def _checked_plan(
     gravity_nm: FloatArray,
     *,
     refused: Callable[[], None] | None = None,
+    suggest: bool = True,
 ) -> ReplayPlan:
     """The second half of :func:`plan_replay`: the stream with its torques, preflighted
-    (``refused`` is called on a refusal before the fix is searched for).
+    (``refused`` is called on a refusal before the fix is searched for; ``suggest`` False:
+    none is, as when a fix's own candidate is checked).
 
     Raises:
         PreflightFailed: the stream would exceed a limit (the fix named).
@@ -713,11 +746,15 @@ def _checked_plan(
     if found:
         if refused is not None:
             refused()
-        fix = (
-            _rate_fix(trajectory, options, planned.playback)
-            if any(v.quantity in ("torque", "jerk", "acceleration", "velocity") for v in found)
-            else "replay a window inside the position limits (--start-offset, --until)"
-        )
+        torque = any(v.quantity == "torque" for v in found)
+        if not suggest:
+            fix = "a lower --rate"
+        elif torque and (held := _held_still_fix(gravity_nm, arm)):
+            fix = held
+        elif torque or any(v.quantity in ("jerk", "acceleration", "velocity") for v in found):
+            fix = _rate_fix(trajectory, options, planned.playback, torque=torque)
+        else:
+            fix = "replay a window inside the position limits (--start-offset, --until)"
         raise PreflightFailed(found, fix, path=trajectory.source)
     return ReplayPlan(planned.command, checked, ff_nm, gravity_nm, planned.finger_m,
                       planned.start_pose_rad, arm)  # fmt: skip

@@ -12,8 +12,13 @@ logged in /joint_states after the arm's joints.
 
 from __future__ import annotations
 
+import functools
+import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from labanrec.robot.limits import FloatArray, JointLimits
 
@@ -61,3 +66,30 @@ class Arm:
     def message_joint_names(self) -> tuple[str, ...]:
         """The joint order of labanrec's /joint_states: the arm's, then the held ones."""
         return self.joint_names + self.held_joint_names
+
+
+@functools.cache
+def held_joint_ranges(arm: Arm) -> FloatArray:
+    """(held, 2): each held joint's position range (lower, upper) from the URDF's
+    ``<limit>``, ``(-inf, inf)`` where the URDF gives none (a continuous joint) or its text
+    cannot be read (the Panda's fingers: 0 to 0.04 m each)."""
+    ranges = np.tile([-math.inf, math.inf], (len(arm.held_joints), 1))
+    try:
+        root = ET.fromstring(arm.urdf_text)
+    except ET.ParseError:
+        return ranges
+    by_name = {joint.get("name"): joint for joint in root.iter("joint")}
+    for k, name in enumerate(arm.held_joint_names):
+        joint = by_name.get(name)
+        limit = None if joint is None or joint.get("type") == "continuous" else joint.find("limit")
+        if limit is None:
+            continue
+        for column, key in enumerate(("lower", "upper")):
+            try:
+                value = float(limit.get(key, "nan"))
+            except ValueError:
+                continue
+            if math.isfinite(value):
+                ranges[k, column] = value
+    ranges.setflags(write=False)
+    return ranges
