@@ -320,6 +320,35 @@ def test_a_torque_refusal_names_one_fix_each_candidate_checked_for_its_torques()
     assert "inside the limits" not in text.split("fix:")[1], text
 
 
+def test_a_move_too_fast_for_the_torques_names_a_slower_start_speed_that_passes() -> None:
+    """A start pose with the arm stretched out and --start-speed 0.9: the move to the
+    start needs 85.9 Nm on joint 2. The refusal had searched --rate (which does not change
+    the moves) for 49 s, quoted each rate's own refusal (15 kB), and ended in a retiming
+    checked with the default options that was refused with the user's. It now names the
+    --start-speed that passes, with the user's other options, checked; a --rate fix keeps
+    the other options too."""
+    pose = "2.896,1.7618,2.896,-0.0708,2.896,3.7515,2.896"
+    source = RECORDINGS / "sad.mcap"
+    refused = run("replay", str(source), "--from-pose", pose, "--start-speed", "0.9",
+                  "--dry-run")  # fmt: skip
+    err = refused.stderr.strip()
+    assert refused.returncode == 1, err
+    assert "panda_joint2: torque" in err and err.count("fix:") == 1, err
+    fix = err.split("fix: ")[1]
+    assert fix.startswith(f"labanrec replay {source} --start-speed ") and fix.endswith(
+        "(the moves to the start and back slower; checked to pass)"), fix  # fmt: skip
+    assert f"--from-pose {pose}" in fix
+    assert run(*fix.split(" (")[0].split()[1:], "--dry-run").returncode == 0
+    angry = RECORDINGS / "angry.mcap"
+    window = ["--start-offset", "1", "--until", "5", "--loop", "2", "--return-home"]
+    refused = run("replay", str(angry), "--rate", "2.5", *window, "--dry-run")
+    assert refused.returncode == 1
+    fix = refused.stderr.strip().split("fix: ")[1]
+    assert fix.startswith(f"labanrec replay {angry} --rate ") and fix.endswith(
+        f"{' '.join(window)} (checked to pass)"), fix  # fmt: skip
+    assert run(*fix.split(" (")[0].split()[1:], "--dry-run").returncode == 0
+
+
 def test_a_log_into_the_floor_is_refused_before_anything_moves(tmp_path: Path) -> None:
     """The preflight looks for contacts in the whole command: the log's own motion into the
     floor is refused (exit 1, nothing written) at its log time, and the ``--until`` the

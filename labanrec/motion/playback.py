@@ -333,7 +333,8 @@ class OffTheLog(CheckFailed):
         )
 
 
-def _retime_fix(trajectory: JointTrajectory, *, torque: bool = False) -> str:
+def _retime_fix(trajectory: JointTrajectory, *, torque: bool = False,
+                options: ReplayOptions | None = None) -> str:  # fmt: skip
     """The retiming that makes a log too fast to follow replay, checked to pass: the
     largest ``--speed`` the retimer finds feasible, a little less (``torque``: planned
     whole, its torques checked too)."""
@@ -357,10 +358,12 @@ def _retime_fix(trajectory: JointTrajectory, *, torque: bool = False) -> str:
             retimed = retime_trajectory(trajectory, RetimeRequest(speed=speed))
         slow = replace(trajectory, time_s=retimed.time_s, q_rad=retimed.q_rad,
                        finger_m=retimed.finger_m, gaps_s=())  # fmt: skip
+        # The slowed file replayed whole, with the options that do not cut the log.
+        kept = replace(options or ReplayOptions(), rate=1.0, start_offset_s=0.0, until_s=None)
         if torque:
-            plan_replay(slow, ReplayOptions(), suggest=False)
+            plan_replay(slow, kept, suggest=False)
         else:
-            playback_command(slow, ReplayOptions(), suggest=False)
+            playback_command(slow, kept, suggest=False)
     except (InputError, CheckFailed):
         return unknown
     return (
@@ -599,14 +602,16 @@ def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: Play
         chosen = fitting(rate) or replace(options, rate=rate)
         contact = _contact_at(trajectory, chosen)
         checked = f"inside the limits; at that rate {contact}" if contact else "checked to pass"
+        # The command with the user's other options (the rate was checked with them).
+        command = f"labanrec replay {trajectory.source} {_options_text(chosen)}"
         if chosen.until_s != options.until_s:  # the first window
             return (
-                f"labanrec replay {trajectory.source} --rate {rate:g} --until "
-                f"{chosen.until_s:g} ({checked}; the whole log at that rate needs more "
-                "memory than the replay may take: the rest in windows as long)"
+                f"{command} ({checked}; the whole log at that rate needs more memory than the "
+                "replay may take: the rest in windows as long)"
             )
-        return f"labanrec replay {trajectory.source} --rate {rate:g} ({checked})"
-    return _retime_fix(trajectory, torque=torque)  # too fast at any rate: slowed along its path
+        return f"{command} ({checked})"
+    # Too fast at any rate: slowed along its path.
+    return _retime_fix(trajectory, torque=torque, options=options)
 
 
 # ---------------------------------------------------------------- the plan
@@ -650,6 +655,51 @@ def plan_replay(
     ff, gravity = feed_forward(s.q_rad, s.dq_rad_s, s.ddq_rad_s2, planned.finger_m,
                                trajectory.arm)  # fmt: skip
     return _checked_plan(trajectory, options, planned, ff, gravity, suggest=suggest)
+
+
+def _in_moves(found: Sequence[Violation], stream: CommandStream) -> bool:
+    """Every violation lies in a move between phases (to the start, back to it, home, to
+    rest): the playback's --rate does not change those, --start-speed does."""
+    for violation in found:
+        i = int(round(violation.time_s / DT_S))
+        phase = next((p for p in stream.phases if p.first <= i <= p.last), None)
+        if phase is None or phase.name.startswith("playback"):
+            return False
+    return bool(found)
+
+
+def _start_speed_fix(trajectory: JointTrajectory, options: ReplayOptions) -> str:
+    """The same replay with its moves slower (``--start-speed`` halved until it passes,
+    each planned whole, torques checked), or ""."""
+    share = options.start_speed
+    while (share := math.floor(share * 50) / 100) >= 0.01:
+        tried = replace(options, start_speed=share)
+        try:
+            plan_replay(trajectory, tried, suggest=False)
+        except (PreflightFailed, InputError):
+            continue
+        return (f"labanrec replay {trajectory.source} {_options_text(tried)} (the moves to the "
+                "start and back slower; checked to pass)").replace("  ", " ")  # fmt: skip
+    return ""
+
+
+def _options_text(options: ReplayOptions) -> str:
+    """The command-line options that give ``options`` (those not at their default)."""
+    default = ReplayOptions()
+    out = []
+    for name, flag in (("rate", "--rate"), ("start_offset_s", "--start-offset"),
+                       ("until_s", "--until"), ("loops", "--loop"),
+                       ("start_speed", "--start-speed"),
+                       ("start_tolerance_rad", "--start-tolerance"),
+                       ("tracking_tolerance_rad", "--tracking-tolerance")):  # fmt: skip
+        value = getattr(options, name)
+        if value != getattr(default, name):
+            out.append(f"{flag} {value:g}")
+    if options.from_pose_rad is not None:
+        out.append("--from-pose " + ",".join(f"{v:g}" for v in options.from_pose_rad))
+    if options.return_home:
+        out.append("--return-home")
+    return " ".join(out)
 
 
 def _held_still_fix(gravity_nm: FloatArray, arm: Arm) -> str:
@@ -751,6 +801,10 @@ def _checked_plan(
             fix = "a lower --rate"
         elif torque and (held := _held_still_fix(gravity_nm, arm)):
             fix = held
+        elif _in_moves(found, planned.command) and (
+            slower := _start_speed_fix(trajectory, options)
+        ):
+            fix = slower
         elif torque or any(v.quantity in ("jerk", "acceleration", "velocity") for v in found):
             fix = _rate_fix(trajectory, options, planned.playback, torque=torque)
         else:
