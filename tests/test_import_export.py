@@ -1230,6 +1230,42 @@ def test_fingers_in_millimetres_are_held_open_by_import_and_refused_by_the_stage
     assert read_recording(again).trajectory.finger_m.max() == robot.FINGER_OPENING_M
 
 
+def test_a_table_names_its_arm_and_its_joints_keep_their_names(
+    tmp_path: Path, log: dict[str, Any], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Three ways a table's joints were read as other joints, each exit 0 before:
+    columns fr3_joint1..7 were imported as the Panda's (its numbered-family fallback), with
+    the Panda's limits, which joint 6 then passed; ``--joints`` giving the arm's own names
+    in another order read each column as another joint; and a replay with --robot xarm7 of
+    the Panda's joints took panda_joint1.. for the xArm's joint1.. (by their suffix) and
+    blamed the log for leaving the xArm's limits."""
+    t, q = log["t"], log["q"]
+    fr3 = tmp_path / "fr3.csv"
+    fr3.write_text("\n".join(["time," + ",".join(f"fr3_joint{i}" for i in range(1, 8))]
+                             + [",".join(repr(float(v)) for v in (a, *b))
+                                for a, b in zip(t, q, strict=True)]) + "\n")  # fmt: skip
+    (out,) = import_file(fr3, tmp_path / "fr3.mcap")
+    read = read_recording(out)
+    assert read.trajectory.arm.name == "fr3"
+    np.testing.assert_array_equal(read.trajectory.q_rad, q)
+    backwards = ",".join(f"panda_joint{i}" for i in range(7, 0, -1))
+    panda = tmp_path / "panda.csv"
+    panda.write_text(fr3.read_text().replace("fr3_joint", "panda_joint"))
+    assert main(["import", str(panda), "--joints", backwards, "-o", str(tmp_path / "b.mcap")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("--joints names panda's own joints in another order (panda_joint7 as "
+                        "joint 1); --joints maps columns to the arm's joints base to tip: leave "
+                        "it out to read them by their names"), err  # fmt: skip
+    assert not (tmp_path / "b.mcap").exists()
+    shy = RECORDINGS / "shy.mcap"
+    assert main(["replay", str(shy), "--robot", "xarm7", "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"labanrec: error: {shy}: /joint_states: the recording's joints "
+                   "panda_joint1..panda_joint7 are the panda's, not the xarm7's joint1..joint7: "
+                   "leave --robot out, or read them as the xarm7's with labanrec import FILE "
+                   "--robot xarm7 --joints NAMES"), err  # fmt: skip
+
+
 def test_samples_a_driver_could_not_read_are_dropped(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -1127,8 +1127,10 @@ def read_table(path: Path, options: ImportOptions, delimiter: str | None) -> Epi
         # a unit in brackets is the unit's, not the name's: "time (ms)", "t [s]"
         lowered = [_BRACKETED_UNIT.sub("", h).strip().lower() for h in header]
         time_index = next((lowered.index(n) for n in _TIME_NAMES if n in lowered), None)
+    # The arm the columns name (fr3_joint1.. are the FR3's), as a bag's names are read.
+    robot = options.robot or infer_arm([h.strip() for h in header]) or default_arm()
     try:
-        arm, velocity, fingers = match_columns(header, options.joints, options.robot)
+        arm, velocity, fingers = match_columns(header, options.joints, robot)
     except InputError as exc:
         raise InputError(exc.message, path=path) from None
     if time_index is not None:
@@ -1145,7 +1147,7 @@ def read_table(path: Path, options: ImportOptions, delimiter: str | None) -> Epi
         source, t0 = f"--rate {options.rate_hz:g} Hz", None
     return _checked(
         path, "", t, data[:, arm], data[:, velocity] if velocity else None,
-        data[:, fingers] if fingers else None, robot=options.robot or default_arm(),
+        data[:, fingers] if fingers else None, robot=robot,
         names=[header[i] for i in arm], time_source=source, t0_ns=t0,
     )  # fmt: skip
 
@@ -1214,8 +1216,8 @@ def _arrays_episode(
     name: str = "",
 ) -> Episode:
     """An episode from named arrays: positions, optional times, velocities, joint names."""
-    robot = options.robot or default_arm()
     keys = list(arrays)
+    robot = options.robot or infer_arm(keys) or default_arm()
     pos_key = _find_key(keys, options.key, _POSITION_KEYS)
     if pos_key is None:
         per_joint = None
@@ -1266,6 +1268,7 @@ def _arrays_episode(
             if len(listed) != values.shape[1]:
                 raise InputError(f"{where}{names_key} lists {len(listed)} joints for "
                                  f"{values.shape[1]} columns of {pos_key}", path=path)  # fmt: skip
+            robot = options.robot or infer_arm(listed) or robot
             try:
                 arm_cols, _, finger_cols = match_columns(listed, options.joints, robot)
             except InputError as exc:

@@ -203,6 +203,13 @@ def _prefixed(names: Sequence[str], wanted: Sequence[str]) -> dict[str, int] | N
     return {w: index[prefix + w] for w in wanted}
 
 
+def _robot_option(arm: Arm) -> str:
+    """What ``--robot`` takes for ``arm``: a built-in's name, else its URDF file."""
+    if arm.name in BUILTIN_ARMS or arm.urdf_path is None:
+        return arm.name if arm.name in BUILTIN_ARMS else "URDF"
+    return str(arm.urdf_path)
+
+
 def infer_arm(names: Sequence[str]) -> Arm | None:
     """The first built-in arm (``panda``, ``fr3``, ...) all of whose joints ``names``
     holds (exactly or with a common prefix; two such arms in one message are still of that
@@ -244,6 +251,16 @@ def match_arm_joints(
         twice = sorted({m for m in mapping if list(mapping).count(m) > 1})
         if twice:  # one column read as two joints
             raise InputError(f"--joints names {', '.join(twice)} more than once")
+        own = {h: j for j, h in enumerate(arm.joint_names)}
+        swapped = [m for k, m in enumerate(mapping) if m in own and own[m] != k]
+        if swapped and set(mapping) <= set(own):
+            # The arm's own names in another order: each column would be read as another
+            # joint (panda_joint6's angles on joint 2, past its limits).
+            raise InputError(
+                f"--joints names {arm.name}'s own joints in another order ({swapped[0]} as "
+                f"joint {list(mapping).index(swapped[0]) + 1}); --joints maps columns to the "
+                "arm's joints base to tip: leave it out to read them by their names"
+            )
         held_named = [m for m in mapping if any(m.endswith(h) for h in arm.held_joint_names)]
         if held_named:  # a finger (metres) read as a revolute joint (radians)
             raise InputError(f"--joints names {', '.join(held_named)}, a held joint of "
@@ -265,7 +282,7 @@ def match_arm_joints(
         # Only annotate and import take --joints: the fix names what every command has.
         fix = (
             f"they are the {other.name}'s: leave --robot out, or read them as the "
-            f"{arm.name}'s with labanrec import FILE --robot {arm.name} --joints NAMES"
+            f"{arm.name}'s with labanrec import FILE --robot {_robot_option(arm)} --joints NAMES"
             if other is not None and other.name != arm.name
             else "give --robot for the arm they belong to (a built-in or a URDF), or name "
             "them in order with labanrec import FILE --joints NAMES"
@@ -275,6 +292,19 @@ def match_arm_joints(
             + fix
         )
     prefix = names[matched[arm.joint_names[0]]][: -len(arm.joint_names[0])]
+    present = set(names)
+    other = next((builtin_arm(n) for n in BUILTIN_ARMS
+                  if n != arm.name and set(builtin_arm(n).joint_names) <= present),
+                 None)  # fmt: skip
+    if prefix and other is not None:
+        # panda_joint1.. end in the xArm 7's joint1..: the names are the Panda's own.
+        mine = other.joint_names
+        raise InputError(
+            f"the recording's joints {mine[0]}..{mine[-1]} are the {other.name}'s, not the "
+            f"{arm.name}'s {arm.joint_names[0]}..{arm.joint_names[-1]}: leave --robot out, or "
+            f"read them as the {arm.name}'s with labanrec import FILE --robot "
+            f"{_robot_option(arm)} --joints NAMES"
+        )
     held = _prefixed(names, [prefix + h for h in arm.held_joint_names])
     held_idx = [] if held is None else list(held.values())
     return list(matched.values()), held_idx

@@ -603,13 +603,13 @@ def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: Play
         contact = _contact_at(trajectory, chosen)
         checked = f"inside the limits; at that rate {contact}" if contact else "checked to pass"
         # The command with the user's other options (the rate was checked with them).
-        command = f"labanrec replay {trajectory.source} {_options_text(chosen)}"
+        named = f"labanrec replay {trajectory.source} {_options_text(chosen)}"
         if chosen.until_s != options.until_s:  # the first window
             return (
-                f"{command} ({checked}; the whole log at that rate needs more memory than the "
+                f"{named} ({checked}; the whole log at that rate needs more memory than the "
                 "replay may take: the rest in windows as long)"
             )
-        return f"{command} ({checked})"
+        return f"{named} ({checked})"
     # Too fast at any rate: slowed along its path.
     return _retime_fix(trajectory, torque=torque, options=options)
 
