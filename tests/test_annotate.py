@@ -160,6 +160,23 @@ def test_slow_jittery_recording_with_a_gap(name: str) -> None:
     assert annotation.summary["gaps"] == 1.0
 
 
+def test_a_gap_inside_a_movement_is_said() -> None:
+    """Shy with no samples from 5.0 to 8.0 s, inside a movement: annotate had
+    measured across it (a movement 'at 0.09 m/s' that was the spline between the samples
+    either side) and said nothing; it now notes the gap and the movement it falls in. The
+    0.3 s gap before the first movement (above) and the six as recorded get no note."""
+    trajectory = shipped.recording("shy").trajectory
+    t = trajectory.time_s
+    keep = ~((t > 5.0) & (t < 8.0))
+    annotation = annotate((t[keep], trajectory.q_rad[keep]))
+    gap = [n for n in annotation.notes if "gap" in n]
+    said = "(the longest: no samples from 5.00 to 8.00 s): measured there is the spline"
+    assert len(gap) == 1 and gap[0].startswith("1 gap in the log inside movement "), gap
+    assert said in gap[0], gap
+    assert gap[0] in annotation.as_dict()["notes"]  # type: ignore[operator]
+    assert not [n for n in shipped.annotation("shy").notes if "gap" in n]
+
+
 def test_a_replay_log_is_measured_over_its_first_playback(tmp_path: Path) -> None:
     """A looped replay with the return home: annotate measures the first playback (the
     source's motion as replayed), not the moves labanrec adds, and finds the source's

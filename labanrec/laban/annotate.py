@@ -31,7 +31,7 @@ expressions of the six that the labels fit best.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -669,6 +669,26 @@ def _replay_rate(recording: Recording | None) -> float:
     return float(rate) if isinstance(rate, int | float) and rate > 0 else 1.0
 
 
+def _gap_notes(gaps_s: Sequence[tuple[float, float]], movements: Sequence[MovementReport],
+               shortest_s: float) -> list[str]:  # fmt: skip
+    """A note for the gaps in the log (no samples for at least ``shortest_s``, the shortest
+    dip the segmentation counts, so long enough to hide a stop or a via point) that fall in
+    a movement: what is measured there is the spline between the samples either side."""
+    spanned = [(a, b, [k + 1 for k, m in enumerate(movements) if a < m.end_s and b > m.start_s])
+               for a, b in gaps_s if b - a >= shortest_s]  # fmt: skip
+    spanned = [(a, b, ks) for a, b, ks in spanned if ks]
+    if not spanned:
+        return []
+    a, b, _ = max(spanned, key=lambda g: g[1] - g[0])
+    numbers = sorted({k for *_, ks in spanned for k in ks})
+    return [
+        f"{len(spanned)} gap{'s' if len(spanned) > 1 else ''} in the log inside movement"
+        f"{'s' if len(numbers) > 1 else ''} {', '.join(map(str, numbers))} (the longest: no "
+        f"samples from {a:.2f} to {b:.2f} s): measured there is the spline between the samples "
+        "either side, not logged motion, and a stop or via point may be missing"
+    ]
+
+
 def annotate_trajectory(
     source: str | Path | Recording | JointTrajectory | tuple[npt.ArrayLike, npt.ArrayLike],
     *,
@@ -736,6 +756,7 @@ def annotate_trajectory(
         raise InputError(f"the end effector does not move{where} (no movement found)",
                          path=trajectory.source)  # fmt: skip
     reports = tuple(_movement_report(kin, m) for m in movements)
+    notes.extend(_gap_notes(measured.gaps_s, reports, thresholds.submovement_min_dip_s))
     labels, shares = measure_labels(kin, measured, reports, thresholds)
     annotation = Annotation(
         source=trajectory.source,
