@@ -1046,7 +1046,13 @@ def _csv(path: Path, rows: list[list[float]], header: str | None = None) -> Path
         ("empty_demo", "empty demonstration"),
         ("no_joint_state", "no sensor_msgs/msg/JointState topic"),
         ("npz_missing", "missing joints"),
-        ("slow_csv", "below 10 Hz (times in ns? give --time-column or --rate)"),
+        # The times are seconds by name: the hint had asked for ns, --time-column or --rate
+        # (refused with times), none of which is the case.
+        (
+            "slow_csv",
+            "below 10 Hz (its times read from time_s (s): if that is not their "
+            "unit, give --time-unit; else the log is too slow for labanrec)",
+        ),
         ("slow_bag", "below 10 Hz (labanrec reads logs of that rate or more)"),
         ("mixed_names", "2 kinds of messages share the topic"),
     ],

@@ -173,6 +173,16 @@ def test_cli_refuses_bad_input_and_overwrite(
     assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(out)]) == 0
     assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(out)]) == 2
     assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(tmp_path / "v.mcap")]) == 2
+    # Into a folder that is not there, or through a file: one line, exit 2 (the first had
+    # been Rerun's RuntimeError, exit 3, "internal error").
+    capsys.readouterr()
+    through = "is a file, not a folder to write the output in"
+    for where, said in ((tmp_path / "none" / "v.rrd", "output directory does not exist"),
+                        (bad / "v.rrd", through)):  # fmt: skip
+        assert main(["view", str(RECORDINGS / "angry.mcap"), "--save", str(where)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err == f"labanrec: error: {where.parent}: {said}", err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.mcap", "v.rrd"]
 
 
 def _rerun_cli() -> str:

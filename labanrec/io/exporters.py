@@ -217,6 +217,8 @@ def _check_target(output: Path, force: bool, *, folder: bool = False) -> None:
             kind = "a folder" if output.is_dir() else "a file"
             raise InputError(f"is {kind}; not replaced by an export", path=output)
     parent = output.absolute().parent
+    if parent.exists() and not parent.is_dir():
+        raise InputError("is a file, not a folder to write the output in", path=parent)
     if not parent.is_dir():
         raise InputError("output directory does not exist", path=parent)
 

@@ -398,8 +398,11 @@ def _checked(
         # A bag's times are its messages' own; only a table's times can be misread.
         stamped = time_source in ("header.stamp", "log time")
         hint = "labanrec reads logs of that rate or more"
-        if not stamped:
-            hint = "times in ns? give --time-column or --rate"
+        if time_source.startswith(("--rate", "control_freq")):
+            hint = "its times come from the rate: give the log's own with --rate"
+        elif not stamped:  # a column or key, "time_s (s)"
+            hint = (f"its times read from {time_source}: if that is not their unit, give "
+                    "--time-unit; else the log is too slow for labanrec")  # fmt: skip
         raise InputError(f"{label}sample rate {rate:.2f} Hz is below {MIN_RATE_HZ:.0f} Hz"
                          f" ({hint})", path=path)  # fmt: skip
     return Episode(

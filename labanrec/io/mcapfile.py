@@ -155,15 +155,24 @@ NOT_A_REGULAR_FILE = (
 """The refusal of an output path that exists and is neither a file nor a folder."""
 
 
-def _check_output(path: Path, force: bool) -> Path:
-    """Check that ``path`` may be written, before anything is created; return its folder."""
+def check_output_path(path: Path, force: bool, *, what: str = "a recording file") -> Path:
+    """Check that the file ``path`` may be written, before anything is created; return its
+    folder (every output labanrec writes: recordings here, Rerun recordings in viz).
+
+    Raises:
+        OutputExistsError: it exists and ``force`` is False.
+        InputError: it is a folder or not a regular file, or its folder is missing, not a
+            folder, or not writable.
+    """
     if path.is_dir():
-        raise InputError("is a directory, not a recording file", path=path)
+        raise InputError(f"is a directory, not {what}", path=path)
     if path.exists() and not path.is_file():
         raise InputError(NOT_A_REGULAR_FILE, path=path)
     if (path.exists() or path.is_symlink()) and not force:
         raise OutputExistsError("already exists; pass --force to overwrite it", path=path)
     parent = path.absolute().parent
+    if parent.exists() and not parent.is_dir():
+        raise InputError("is a file, not a folder to write the output in", path=parent)
     if not parent.is_dir():
         raise InputError("output directory does not exist", path=parent)
     if not os.access(parent, os.W_OK | os.X_OK):
@@ -698,7 +707,7 @@ class RecordingWriter:
         self._path = Path(path)
         self._force = force
         self._keep_if_interrupted = keep_if_interrupted
-        self._folder = _check_output(self._path, force)
+        self._folder = check_output_path(self._path, force)
         self._temp_path, self._file = self._create_temp()
         self._state: Literal["open", "finished", "aborted"] = "open"
         try:

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from labanrec.errors import InputError, OutputExistsError, RecordingFormatError
+from labanrec.errors import InputError, RecordingFormatError
 from labanrec.io.recording import arm_of_file
 from labanrec.io.trajectory import default_arm, load_trajectory
 from labanrec.laban.annotate import annotate_trajectory
@@ -211,8 +211,8 @@ class LiveView:
 
         if save is not None and save.suffix != ".rrd":
             raise InputError("a Rerun recording is written as .rrd: name it so", path=save)
-        if save is not None and save.exists() and not force:
-            raise OutputExistsError("exists; pass --force to overwrite it", path=save)
+        if save is not None:
+            mcapfile.check_output_path(save, force, what="a Rerun recording")
         self._name = re.sub(r"[^A-Za-z0-9_-]+", "_", name) or "take"
         self._arm = default_arm() if arm is None else arm
         frame = base_frame(self._name, self._arm)
@@ -541,8 +541,7 @@ def view(paths: Sequence[str | Path], *, save: str | Path | None = None, spawn: 
     if target is not None:
         if target.suffix != ".rrd":
             raise InputError("a Rerun recording is written as .rrd: name it so", path=target)
-        if target.exists() and not force:
-            raise OutputExistsError("exists; pass --force to overwrite it", path=target)
+        mcapfile.check_output_path(target, force, what="a Rerun recording")
     for path in files:
         if not path.is_file():
             raise InputError("no such file", path=path)
