@@ -637,6 +637,37 @@ def test_export_at_a_rate_that_would_fill_the_memory_is_refused(
     assert not out.exists()
 
 
+def test_an_export_refused_for_its_sparse_points_names_the_rate_that_passes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Arc-Like Hesitant retimed Sudden keeps the limits at 1 kHz, but the spline through
+    its points at the default 10 Hz overshoots (1.25 of joint 4's acceleration limit). The
+    refusal had said only 'retime it slower first: labanrec retime --speed' (at 0.8 still
+    refused; 0.5 makes it Sustained); it now names the denser --rate that passes, checked,
+    and that export's goal, too large for one command-line argument, is said to need
+    another way to the controller than the send_goal the README gives. An npz export named
+    .csv is refused (it had been written)."""
+    retimed = tmp_path / "arc.sudden.mcap"
+    assert main(["retime", str(RECORDINGS / "arc-like-hesitant.mcap"), "--time", "sudden",
+                 "-o", str(retimed)]) == 0  # fmt: skip
+    goal = tmp_path / "arc.yaml"
+    capsys.readouterr()
+    assert main(["export", str(retimed), "--to", "ros2-trajectory", "-o", str(goal)]) == 1
+    err = capsys.readouterr().err.strip()
+    said = ("not exported (the recorded motion keeps the limits; the spline through its points "
+            "at 10 Hz does not: --rate 200 passes, checked)")
+    assert err.endswith(said), err
+    assert not goal.exists()
+    assert main(["export", str(retimed), "--to", "ros2-trajectory", "-o", str(goal),
+                 "--rate", "200"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "send it with" not in out and "more than the 128 KiB" in out, out
+    assert goal.stat().st_size > 128 * 1024
+    assert f"ros2 bag play {goal.with_suffix('.mcap')} --remap" in out, out
+    assert main(["export", str(retimed), "--to", "npz", "-o", str(tmp_path / "e.csv")]) == 2
+    assert not (tmp_path / "e.csv").exists()
+
+
 def test_export_refuses_motion_beyond_the_limits(tmp_path: Path, log: dict[str, Any]) -> None:
     fast = tmp_path / "fast.csv"
     header = ",".join(["time_s", *(f"panda_joint{i}" for i in range(1, 8))])

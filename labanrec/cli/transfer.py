@@ -14,6 +14,9 @@ from labanrec.cli.arm_options import arm_from_options, robot_options
 
 FORMATS_IN = ("rosbag2", "rosbag1", "mcap", "csv", "tsv", "json", "npy", "npz", "hdf5")
 FORMATS_OUT = ("csv", "npz", "ros2-trajectory", "rosbag2")
+ARGUMENT_MAX_BYTES = 128 * 1024
+"""Linux's limit on one command-line argument (MAX_ARG_STRLEN): a ros2-trajectory goal
+larger than this cannot be given to ``ros2 action send_goal`` as ``"$(cat FILE)"``."""
 
 
 @click.command("import")
@@ -155,7 +158,18 @@ def export_command(
         f"(peak share of the limits: {peaks})"
     )
     if fmt == "ros2-trajectory" and result.path.suffix.lower() in (".yaml", ".yml"):
-        click.echo(
-            "send it with: ros2 action send_goal /<controller>/follow_joint_trajectory "
-            f'control_msgs/action/FollowJointTrajectory "$(cat {result.path})"'
-        )
+        size = result.path.stat().st_size
+        if size < ARGUMENT_MAX_BYTES:
+            click.echo(
+                "send it with: ros2 action send_goal /<controller>/follow_joint_trajectory "
+                f'control_msgs/action/FollowJointTrajectory "$(cat {result.path})"'
+            )
+        else:  # "$(cat FILE)" would fail: "Argument list too long"
+            bag = result.path.with_suffix(".mcap")
+            click.echo(
+                f"it is {size / 1024:.0f} KiB, more than the {ARGUMENT_MAX_BYTES // 1024} KiB "
+                "Linux passes as one command-line argument, so ros2 action send_goal cannot "
+                f"take it; export it as {bag} (--to ros2-trajectory -o {bag}) and publish it to "
+                f"the controller's topic: ros2 bag play {bag} --remap "
+                "/joint_trajectory:=/<controller>/joint_trajectory"
+            )

@@ -160,6 +160,34 @@ def samples_of(recording: Recording, rate_hz: float | None = None) -> Samples:
                    "spline")  # fmt: skip
 
 
+RETIME_HINT = "(retime it slower first: labanrec retime --speed)"
+"""What a refusal of the exported points says, unless a denser export passes."""
+DENSER_RATES_HZ = (20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
+"""Point rates an export refused for its spline tries (:func:`_export_fix`)."""
+
+
+def _export_fix(recording: Recording, rate_hz: float | None) -> str:
+    """What makes a refused export pass: where the recorded motion keeps the limits but
+    the spline through points at ``rate_hz`` does not (it overshoots between sparse
+    points: a retimed Sudden take at the default 10 Hz), the lowest denser ``--rate`` that
+    passes, checked; else a slower retiming."""
+    if rate_hz is None:
+        return RETIME_HINT[1:-1]
+    limits = recording.arm.limits
+    try:
+        limit_ratios(samples_of(recording, None), recording.path, limits)
+    except CheckFailed:
+        return RETIME_HINT[1:-1]  # the motion itself: a denser export follows it too well
+    for rate in (r for r in DENSER_RATES_HZ if r > rate_hz):
+        try:
+            limit_ratios(samples_of(recording, rate), recording.path, limits)
+        except (CheckFailed, InputError):
+            continue
+        return (f"the recorded motion keeps the limits; the spline through its points at "
+                f"{rate_hz:g} Hz does not: --rate {rate:g} passes, checked")  # fmt: skip
+    return RETIME_HINT[1:-1]
+
+
 def limit_ratios(samples: Samples, path: Path, limits: JointLimits) -> dict[str, float]:
     """The peak share of each of the arm's limits along the commanded stream.
 
@@ -198,7 +226,7 @@ def limit_ratios(samples: Samples, path: Path, limits: JointLimits) -> dict[str,
             raise CheckFailed(
                 f"the exported motion reaches {shares[name]:.2f} of joint {k + 1}'s {name} "
                 f"limit at t = {grid[i]:.3f} s (at {CHECK_RATE_HZ:.0f} Hz); not exported "
-                "(retime it slower first: labanrec retime --speed)",
+                + RETIME_HINT,
                 path=path,
             )
     return shares
@@ -373,6 +401,8 @@ def export_recording(
     if fmt == "ros2-trajectory" and output.suffix.lower() not in (".yaml", ".yml", ".mcap"):
         raise InputError("a ros2-trajectory export is .yaml (the action goal) or .mcap",
                          path=output)  # fmt: skip
+    if fmt in ("csv", "npz") and output.suffix.lower() != f".{fmt}":
+        raise InputError(f"a {fmt} export is written as .{fmt}: name it so", path=output)
     _check_target(output, force, folder=fmt == "rosbag2")
     if output.absolute() == path.absolute():
         raise InputError("the output would overwrite the input; choose another -o", path=output)
@@ -380,7 +410,13 @@ def export_recording(
     if fmt == "ros2-trajectory" and rate_hz is None:
         rate_hz = TRAJECTORY_RATE_HZ
     samples = samples_of(recording, rate_hz)
-    ratios = limit_ratios(samples, path, recording.arm.limits)
+    try:
+        ratios = limit_ratios(samples, path, recording.arm.limits)
+    except CheckFailed as exc:
+        if not exc.message.endswith(RETIME_HINT):
+            raise  # the positions: no timing changes them
+        fix = _export_fix(recording, rate_hz)
+        raise CheckFailed(f"{exc.message.removesuffix(RETIME_HINT)}({fix})", path=path) from None
     if fmt == "csv":
         write_csv(samples, output)
     elif fmt == "npz":
