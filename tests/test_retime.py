@@ -393,3 +393,23 @@ def test_a_flow_that_reads_otherwise_is_noted(tmp_path: Path) -> None:
     ran = run("retime", str(RECORDINGS / "shy.mcap"), "--flow", "free", "--waypoints", "3",
               "-o", str(tmp_path / "shy.3.mcap"))  # fmt: skip
     assert ran.returncode == 0 and "note:" not in ran.stdout, ran.stdout
+
+
+def test_a_time_request_that_loses_the_flow_is_noted(tmp_path: Path) -> None:
+    """Arc-Like Hesitant made Free (--flow free --waypoints 3), then --time sudden: the
+    faster time law does not slow down at every recorded via point, so C->A reads 2
+    waypoints and the file Bound, which annotate fails against the source's Free; retime
+    had exited 0 unsaid (only --speed, --duration and --flow were noted). Shy --time sudden
+    reads as asked and says nothing."""
+    free = tmp_path / "arc.free3.mcap"
+    assert run("retime", str(RECORDINGS / "arc-like-hesitant.mcap"), "--flow", "free",
+               "--waypoints", "3", "-o", str(free)).returncode == 0  # fmt: skip
+    out = tmp_path / "arc.free3.sudden.mcap"
+    ran = run("retime", str(free), "--time", "sudden", "-o", str(out))
+    assert ran.returncode == 0, ran.stderr
+    assert "note: its Flow reads bound" in ran.stdout, ran.stdout
+    assert "not the source's free, so annotate fails it" in ran.stdout, ran.stdout
+    assert not annotate(out).passed
+    ran = run("retime", str(RECORDINGS / "shy.mcap"), "--time", "sudden", "-o",
+              str(tmp_path / "shy.sudden.mcap"))  # fmt: skip
+    assert ran.returncode == 0 and "note:" not in ran.stdout, ran.stdout

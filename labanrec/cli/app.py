@@ -503,20 +503,38 @@ def retime(
                 f"{segment.src_end_s - segment.src_start_s:.2f} s -> {segment.duration_s:.2f} s "
                 f"({segment.flow}, {len(segment.waypoint_params) + 2} waypoints)"
             )
-    if request.time is None and (duration_s is not None or speed is not None or flow):
-        _note_what_it_reads(target, flow_asked=flow is not None)
+    _note_what_it_reads(target, flow_asked=flow is not None, time_asked=request.time is not None)
 
 
-def _note_what_it_reads(target: Path, *, flow_asked: bool) -> None:
+def _note_what_it_reads(target: Path, *, flow_asked: bool, time_asked: bool) -> None:
     """A --speed, --duration or --flow changes the pace, not the Time the file is checked
-    against (``--time`` asks for one), and a --flow asks for a Flow the count may not read:
-    say so where the result reads otherwise, before ``annotate`` fails the file for it
-    (a Sudden take made --flow bound read Sustained, and Angry with --flow free
-    --waypoints 5 read Bound, both exit 0 unsaid)."""
+    against (``--time`` asks for one), a --flow asks for a Flow the count may not read, and
+    a --time keeps the Flow, which a faster time law may not (it need not slow down at the
+    recorded via points): say so where the result reads otherwise, before ``annotate``
+    fails the file for it (a Sudden take made --flow bound read Sustained, Angry with --flow
+    free --waypoints 5 read Bound, and a Free retiming retimed --time sudden read Bound, all
+    exit 0 unsaid)."""
     from labanrec.laban.annotate import annotate  # lazy: start-up cost
 
     for violation in annotate(target).violations:
-        if violation.feature == "time":
+        if violation.feature == "time" and time_asked:
+            click.echo(
+                f"  note: its Time reads {violation.measured_label} ({violation.measured:.3f} "
+                f"m/s, threshold {violation.threshold:g}), not the {violation.expected} asked, "
+                "so annotate fails it"
+            )
+        elif violation.feature == "flow" and not flow_asked:
+            click.echo(
+                f"  note: its Flow reads {violation.measured_label} ({violation.measured:g} "
+                f"waypoints a movement, the median; threshold {violation.threshold:g}), not "
+                f"the source's {violation.expected}, so annotate fails it (the time law at this "
+                "pace does not slow down at every recorded via point)"
+                if violation.expected == "free"
+                else f"  note: its Flow reads {violation.measured_label} "
+                f"({violation.measured:g} waypoints a movement, the median), not the source's "
+                f"{violation.expected}, so annotate fails it"
+            )
+        elif violation.feature == "time":
             why = (
                 "the --flow time law through its waypoints, inside the limits, is no faster"
                 if flow_asked
