@@ -13,7 +13,7 @@ import pytest
 
 from labanrec.cli import main
 from labanrec.io import mcapfile
-from tests.conftest import EXPRESSION_NAMES
+from tests.conftest import EXPRESSION_NAMES, RECORDINGS
 from tests.incli import Ran, run
 from tests.processes import LONG_TAKE, LONG_TAKE_S, Command
 
@@ -190,3 +190,47 @@ def test_a_usage_error_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and err.startswith("labanrec: error: "), err
         assert says in err and err.endswith("--help)"), err
+
+
+def test_an_interrupt_and_a_bug_are_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """Ctrl-C in a command that does not handle it itself: one line naming the command and
+    its file (click had written a blank line first, for a terminal's ^C echo, into pipes
+    too). An internal error under --debug does not tell the user to run with --debug.
+    A file that is not an expression file names the kinds that are (it had been 'unknown
+    expression'), and a --from-pose outside the limits names the joint."""
+    import labanrec.laban.annotate
+
+    source = str(RECORDINGS / "shy.mcap")
+
+    def interrupted(*_args: object, **_kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(labanrec.laban.annotate, "annotate", interrupted)
+    assert main(["annotate", source, "--no-write"]) == 130
+    assert capsys.readouterr().err == f"labanrec: interrupted: annotate {source}\n"
+
+    def broken(*_args: object, **_kwargs: object) -> None:
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(labanrec.laban.annotate, "annotate", broken)
+    assert main(["--debug", "annotate", source, "--no-write"]) == 3
+    assert (
+        capsys.readouterr().err.splitlines()[-1] == "labanrec: internal error: RuntimeError: a bug"
+    )
+    text = tmp_path / "proud.txt"
+    text.write_text("time = 'sudden'\n")
+    assert main(["record", str(text), "-o", str(tmp_path / "p.mcap")]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"labanrec: error: {text}: an expression file is .toml, .yaml, .yml or .json: name it so"
+    )
+    assert main(["replay", source, "--from-pose", "0,0,0,0,0,0,0", "--dry-run"]) == 2
+    assert (
+        capsys.readouterr()
+        .err.strip()
+        .endswith(
+            "--from-pose is outside the position limits of panda: panda_joint4 at 0 rad, its range "
+            "-3.0718..-0.0698"
+        )
+    )

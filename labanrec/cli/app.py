@@ -1034,9 +1034,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(args: list[str], debug: bool) -> int:
     """The command's exit code, every error one line (see :func:`main`)."""
     try:
-        cli.main(args=args, prog_name="labanrec", standalone_mode=False)
+        code = _invoke(args)
+        if code:
+            return code
     except click.exceptions.Abort:
-        click.echo("labanrec: interrupted", err=True)
+        click.echo(f"labanrec: interrupted{_what(args)}", err=True)
         return EXIT_INTERRUPTED
     except click.ClickException as exc:  # a usage error: one line, as every error (exit 2)
         hint = ""
@@ -1053,7 +1055,7 @@ def _run(args: list[str], debug: bool) -> int:
     except SystemExit as exc:
         return int(exc.code) if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     except KeyboardInterrupt:
-        click.echo("labanrec: interrupted", err=True)
+        click.echo(f"labanrec: interrupted{_what(args)}", err=True)
         return EXIT_INTERRUPTED
     except OSError as exc:  # a folder that cannot be written, a disk that is full: the user's
         if debug:
@@ -1064,15 +1066,31 @@ def _run(args: list[str], debug: bool) -> int:
         if debug:
             traceback.print_exc()
         if _SIGNALLED:  # e.g. an extension module's import cut short by Ctrl-C
-            click.echo("labanrec: interrupted", err=True)
+            click.echo(f"labanrec: interrupted{_what(args)}", err=True)
             return EXIT_INTERRUPTED
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        click.echo(
-            f"labanrec: internal error: {type(exc).__name__}: {detail} (run with --debug)",
-            err=True,
-        )
+        hint = "" if debug else " (run with --debug)"
+        click.echo(f"labanrec: internal error: {type(exc).__name__}: {detail}{hint}", err=True)
         return 3
     return 0
+
+
+def _invoke(args: list[str]) -> int:
+    """Run the command as click's ``main`` does, without its handling of Ctrl-C (a blank
+    line on stderr, for a terminal's ``^C`` echo, before the one line that says it):
+    returns the exit code of a ``--help`` or ``--version`` (0) or a command that exits."""
+    try:
+        with cli.make_context("labanrec", list(args)) as ctx:
+            cli.invoke(ctx)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    return 0
+
+
+def _what(args: Sequence[str]) -> str:
+    """``: COMMAND FILE`` of an interrupted command line (its first two plain words)."""
+    words = [a for a in args if not a.startswith("-")][:2]
+    return f": {' '.join(words)}" if words else ""
 
 
 def run() -> None:

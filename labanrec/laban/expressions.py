@@ -434,4 +434,7 @@ def get_expression(name_or_path: str) -> Expression:
         if not candidate.exists():
             raise ExpressionError("no such expression file", path=candidate)
         return load_expression_file(candidate)
+    if candidate.is_file():  # proud.txt: a file, but not of a kind labanrec reads
+        raise ExpressionError("an expression file is .toml, .yaml, .yml or .json: name it so",
+                              path=candidate)  # fmt: skip
     raise UnknownExpressionError(name_or_path, tuple(BUILTIN_EXPRESSIONS))

@@ -750,7 +750,11 @@ def _plan_command(
         raise InputError(f"--from-pose needs {arm.dof} joint angles (rad) for {arm.name}, "
                          f"got {start_pose.size}")  # fmt: skip
     if not check_within_position_limits(start_pose[None, :], limits=arm.limits):
-        raise InputError(f"--from-pose is outside the position limits of {arm.name}")
+        lim = arm.limits
+        j = int(np.argmax(np.maximum(lim.q_min_rad - start_pose, start_pose - lim.q_max_rad)))
+        raise InputError(f"--from-pose is outside the position limits of {arm.name}: "
+                         f"{arm.joint_names[j]} at {start_pose[j]:g} rad, its range "
+                         f"{lim.q_min_rad[j]:g}..{lim.q_max_rad[j]:g}")  # fmt: skip
     lim = arm.limits
     room = np.minimum(start_pose - lim.q_min_rad, lim.q_max_rad - start_pose)
     if options.from_pose_rad is not None and np.min(room) < START_POSE_ROOM_RAD - LIMIT_EPS:
