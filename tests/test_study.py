@@ -303,6 +303,10 @@ def test_cli_simulate_then_analyze(tmp_path: Path, capsys: pytest.CaptureFixture
             "participant,stimulus,item,value\np1,a,rosas.warmth.x,5\np2,a,rosas.warmth.x,5,6\n",
             "line 3: more fields than the header names ('6' after its 4)",
         ),
+        (  # a row cut short: it had read as "unknown item ''"
+            "participant,stimulus,item,value\np1,a,rosas.warmth.x,5\np2,a\n",
+            "line 3: 2 fields, the header names 4 (no item)",
+        ),
     ],
 )
 def test_bad_answers_are_one_line_errors(
@@ -538,6 +542,18 @@ def test_a_measure_without_variance_is_reported_and_the_rest_analysed(tmp_path: 
     by = {a.measure: a for a in result.anovas}
     assert math.isnan(by["rosas.competence"].f) and "no variance" in by["rosas.competence"].note
     assert math.isfinite(by["rosas.warmth"].f) and not by["rosas.warmth"].note
+    # Cronbach's alpha of items without variance is undefined (NaN), without pingouin's
+    # RuntimeWarning (it had printed lines of its source on stderr).
+    import warnings
+
+    from labanrec.study.answers import reliability
+
+    same = [(f"p{k}", s, f"rosas.competence.{i}", 5) for k in range(4) for s in ("a", "b")
+            for i in ("a", "b")]  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        (alpha,) = reliability(read_answers(_rows_csv(tmp_path / "same.csv", same)))
+    assert alpha.items == 2 and math.isnan(alpha.alpha), alpha
 
 
 def test_labels_the_lexicon_cannot_value_leave_the_ratings_analysed(tmp_path: Path) -> None:

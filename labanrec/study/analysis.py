@@ -334,8 +334,10 @@ def _too_few(answers: Answers, measure: str, values: pd.DataFrame,
                     f"stimulus (item {item}: answered by {len(who)} of {everyone})")  # fmt: skip
     by_stimulus = {s: set(values.loc[values["stimulus"] == s, "participant"]) for s in stimuli}
     stimulus, who = min(by_stimulus.items(), key=lambda kv: len(kv[1]))
+    scored = (": a score needs every item of the subscale answered for that stimulus"
+              if measure in SCALES else "")  # fmt: skip
     return (f"{title}: fewer than 2 participants have a value for every stimulus (stimulus "
-            f"{stimulus}: {len(who)} of {everyone})")  # fmt: skip
+            f"{stimulus}: {len(who)} of {everyone}{scored})")  # fmt: skip
 
 
 def banner(result: StudyResult) -> str:

@@ -32,6 +32,7 @@ from __future__ import annotations
 import csv
 import math
 import re
+import warnings
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -219,6 +220,11 @@ def _rows(path: Path) -> Iterator[tuple[int, dict[str, str]]]:
                 raise InputError(f"line {line}: more fields than the header names "
                                  f"({extra[0].strip()!r} after its {len(fields)})",
                                  path=path)  # fmt: skip
+            short = [c for c in COLUMNS if row.get(c) is None]
+            if short:  # fewer fields than the header names: a row cut short
+                given = sum(v is not None for k, v in row.items() if k)
+                raise InputError(f"line {line}: {given} fields, the header names {len(fields)} "
+                                 f"(no {short[0]})", path=path)  # fmt: skip
             yield line, {k: (v or "").strip() for k, v in row.items() if k}
 
 
@@ -422,7 +428,12 @@ def reliability(answers: Answers) -> list[Reliability]:
         if wide.shape[1] < 2 or len(wide) < 2:
             out.append(Reliability(scale, math.nan, (math.nan, math.nan), wide.shape[1], len(wide)))
             continue
-        alpha, ci = pg.cronbach_alpha(data=wide.reset_index(drop=True))
+        with warnings.catch_warnings():
+            # Items without variance (every participant the same answer) divide 0 by 0:
+            # alpha is NaN, reported as undefined; pingouin's RuntimeWarning is not the
+            # user's to read (it named a line of its source on stderr).
+            warnings.simplefilter("ignore", RuntimeWarning)
+            alpha, ci = pg.cronbach_alpha(data=wide.reset_index(drop=True))
         out.append(
             Reliability(scale, float(alpha), (float(ci[0]), float(ci[1])), wide.shape[1], len(wide))
         )
