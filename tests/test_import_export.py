@@ -116,15 +116,17 @@ def write_ros1_bag(path: Path, log: dict[str, Any]) -> Path:
         store.types["builtin_interfaces/msg/Time"],
     )
     names = [f"fr3_joint{i}" for i in range(1, 8)]
+    # The arm's velocities as a driver logs them (the positions' own), unless given.
+    velocities = log.get("dq", np.gradient(log["q"], log["t"], axis=0))
     with Writer1(path) as writer:
         conn = writer.add_connection("/franka_state_controller/joint_states", js.__msgtype__,
                                      typestore=store)  # fmt: skip
-        for k, (t, q) in enumerate(zip(log["t"], log["q"], strict=True)):
+        for k, (t, q, dq) in enumerate(zip(log["t"], log["q"], velocities, strict=True)):
             ns = 1_600_000_000_000_000_000 + int(round(t * 1e9))
             msg = js(header=header(seq=k, stamp=stamp_type(sec=ns // 10**9, nanosec=ns % 10**9),
                                    frame_id=""),
                      name=names, position=np.asarray(q, dtype=np.float64),
-                     velocity=np.asarray(q * 0.0 + 0.5), effort=np.zeros(7))  # fmt: skip
+                     velocity=np.asarray(dq, dtype=np.float64), effort=np.zeros(7))  # fmt: skip
             writer.write(conn, ns, store.serialize_ros1(msg, js.__msgtype__))
     return path
 
@@ -201,7 +203,15 @@ def test_ros1_bag_imports_with_other_names(tmp_path: Path, log: dict[str, Any]) 
     assert meta["source_joint_names"] == [f"fr3_joint{i}" for i in range(1, 8)]
     assert "velocity" not in meta["derived"]  # the bag's own velocities
     _times, batch = mcapfile.read_joint_states(out)
-    np.testing.assert_array_equal(batch.velocity[:, :7], 0.5)
+    np.testing.assert_array_equal(batch.velocity[:, :7], np.gradient(log["q"], log["t"], axis=0))
+    # Velocities that are not the positions' (0.5 rad/s on every joint, always): derived
+    # from the positions instead, and said (they had been taken as they were).
+    still = write_ros1_bag(tmp_path / "still.bag", {**log, "dq": np.full_like(log["q"], 0.5)})
+    (out,) = import_file(still, tmp_path / "still.mcap")
+    meta = mcapfile.read_metadata(out)["labanrec.import"]
+    assert "velocity" in meta["derived"] and "positions' derivative" in meta["velocities_replaced"]
+    _times, batch = mcapfile.read_joint_states(out)
+    assert np.abs(batch.velocity[:, :7] - 0.5).max() > 0.1
 
 
 def test_robomimic_hdf5_imports_one_file_per_demonstration(
@@ -654,8 +664,10 @@ def test_an_export_refused_for_its_sparse_points_names_the_rate_that_passes(
     capsys.readouterr()
     assert main(["export", str(retimed), "--to", "ros2-trajectory", "-o", str(goal)]) == 1
     err = capsys.readouterr().err.strip()
-    said = ("not exported (the recorded motion keeps the limits; the spline through its points "
-            "at 10 Hz does not: --rate 200 passes, checked)")
+    said = (
+        "not exported (the recorded motion keeps the limits; the spline through its points "
+        "at 10 Hz does not: --rate 200 passes, checked)"
+    )
     assert err.endswith(said), err
     assert not goal.exists()
     assert main(["export", str(retimed), "--to", "ros2-trajectory", "-o", str(goal),
@@ -1301,6 +1313,18 @@ def test_a_table_names_its_arm_and_its_joints_keep_their_names(
                    "panda_joint1..panda_joint7 are the panda's, not the xarm7's joint1..joint7: "
                    "leave --robot out, or read them as the xarm7's with labanrec import FILE "
                    "--robot xarm7 --joints NAMES"), err  # fmt: skip
+
+
+def test_a_table_after_a_comment_line_is_detected(tmp_path: Path, log: dict[str, Any]) -> None:
+    """A logger's banner line (``# logged by ...``) before the header: the table reader
+    skips "#" lines, but the format's detection had looked at the banner and said
+    'unknown format (...); give --format'."""
+    t, q = log["t"], log["q"]
+    table = _csv(tmp_path / "banner.csv", [[a, *b] for a, b in zip(t, q, strict=True)])
+    table.write_text("# logged by my_logger v1\n" + table.read_text())
+    assert detect_format(table) == "csv"
+    (out,) = import_file(table, tmp_path / "banner.mcap")
+    np.testing.assert_allclose(_imported(out).q_rad, q, rtol=1e-15)
 
 
 def test_samples_a_driver_could_not_read_are_dropped(

@@ -95,6 +95,8 @@ def import_command(
             if record.get(key)
         ]  # fmt: skip
         notes = [f"dropped: {', '.join(dropped)}"] if dropped else []
+        if record.get("velocities_replaced"):
+            notes.append(f"the source's velocities not taken: {record['velocities_replaced']}")
         if record.get("fingers_held"):
             notes.append(f"the held joints held at their default: {record['fingers_held']}")
         if record.get("reordered"):

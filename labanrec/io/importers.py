@@ -177,6 +177,8 @@ class Episode:
             gripper's own JointStates, interpolated to the arm's times), else None.
         fingers_held: Why the source's held-joint positions were not taken (they are
             held at their default, as for a source without them), else None.
+        velocities_replaced: Why the source's velocities were not taken (they are derived
+            from the positions, as for a source without them), else None.
         dropped_non_finite: Samples of the source dropped because their time or an arm
             joint's position was not finite (NaN, inf).
         dropped_duplicates: Messages dropped as copies of the one before (the same time
@@ -197,6 +199,7 @@ class Episode:
     arm: Arm = field(default_factory=default_arm, repr=False)
     finger_from: str | None = None
     fingers_held: str | None = None
+    velocities_replaced: str | None = None
     dropped_non_finite: int = 0
     dropped_duplicates: int = 0
     reordered: int = 0
@@ -285,7 +288,10 @@ def detect_format(path: Path) -> str:
         raise InputError("is empty", path=path)
     if stripped[0] in "[{":
         return "json"
-    first = stripped.splitlines()[0]
+    # The table's header: its first line that is not blank or a "#" comment (a logger's
+    # banner), as the table reader takes it.
+    first = next((line for line in stripped.splitlines()
+                  if line.strip() and not line.lstrip().startswith("#")), "")  # fmt: skip
     if "\t" in first:
         return "tsv"
     if "," in first or ";" in first:
@@ -374,7 +380,7 @@ def _checked(
             f"({t[k]:.9g} then {t[k + 1]:.9g})",
             path=path,
         )
-    velocity = None
+    velocity, velocities_replaced = None, None
     if dq is not None:
         velocity = np.asarray(dq, dtype=np.float64)
         if velocity.shape != arm.shape:
@@ -384,6 +390,11 @@ def _checked(
             # A driver that does not know its velocities (NaN): derived from the positions,
             # as for a source without them (the import record's ``derived``).
             velocity = None
+            velocities_replaced = "they are not finite"
+        else:
+            velocities_replaced = _velocities_disagree(t, arm, velocity)
+            if velocities_replaced is not None:
+                velocity = None
     finger, fingers_held = None, None
     if fingers is not None:
         finger = np.asarray(fingers, dtype=np.float64)
@@ -418,9 +429,34 @@ def _checked(
         arm=robot,
         finger_from=finger_from if finger is not None else None,
         fingers_held=fingers_held,
+        velocities_replaced=velocities_replaced,
         dropped_non_finite=dropped,
         dropped_duplicates=duplicates,
     )
+
+
+VELOCITY_DISAGREEMENT = 0.5
+"""The source's velocities are replaced by the positions' derivative where they differ from
+it by more than this share of it (RMS over the log): zeros logged while the arm moves
+(1.0), degrees per second beside radians (56), another joint's column."""
+MOVING_RAD_S = 0.05
+"""Below this peak joint speed (by the positions) the log is taken as still and its
+velocities are not compared (their noise would be all there is)."""
+
+
+def _velocities_disagree(t: FloatArray, q: FloatArray, dq: FloatArray) -> str | None:
+    """Why the logged velocities ``dq`` are not the positions' (N, dof) at times ``t``, or
+    None: their RMS difference from the positions' finite differences, against the size of
+    those (a filtered or lagging velocity stays well inside :data:`VELOCITY_DISAGREEMENT`)."""
+    derived = np.gradient(q, t, axis=0, edge_order=2)
+    size = float(np.sqrt(np.mean(derived**2)))
+    if float(np.max(np.abs(derived), initial=0.0)) < MOVING_RAD_S or size == 0.0:
+        return None
+    share = float(np.sqrt(np.mean((dq - derived) ** 2))) / size
+    if share <= VELOCITY_DISAGREEMENT:
+        return None
+    return (f"they differ from the positions' derivative by {share:.2f} of it (RMS): "
+            "derived from the positions instead")  # fmt: skip
 
 
 def _no_rate_with_times(path: Path, options: ImportOptions, where: str) -> None:
@@ -1580,6 +1616,7 @@ def import_metadata(source: ImportedSource, episode: Episode, sha256: str,
         "read_from": episode.where or None,
         "fingers_read_from": episode.finger_from,
         "fingers_held": episode.fingers_held,
+        "velocities_replaced": episode.velocities_replaced,
         "source_joint_names": list(episode.source_joint_names),
         "joint_names": list(episode.arm.message_joint_names),
         "time_source": episode.time_source,
