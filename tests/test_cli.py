@@ -234,3 +234,19 @@ def test_an_interrupt_and_a_bug_are_one_line(
             "-3.0718..-0.0698"
         )
     )
+
+
+def test_a_closed_output_pipe_is_not_an_error() -> None:
+    """``labanrec info FILE | head -1``: the reader leaves before the command has written;
+    the command had said "labanrec: error: Broken pipe" (exit 2). It now ends quietly with
+    141 (128 + SIGPIPE), as a shell reports such a command. (Here the pipe's reading end is
+    closed before the command starts.)"""
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        command = [sys.executable, "-m", "labanrec", "info", str(RECORDINGS / "shy.mcap")]
+        ran = subprocess.run(command, stdout=write, stderr=subprocess.PIPE, text=True,
+                             timeout=120, check=False)  # fmt: skip
+    finally:
+        os.close(write)
+    assert ran.stderr == "" and ran.returncode == 141, (ran.returncode, ran.stderr)

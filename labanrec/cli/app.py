@@ -36,6 +36,8 @@ if TYPE_CHECKING:
 F = TypeVar("F", bound=Callable[..., Any])
 
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141
+"""128 + SIGPIPE: the exit status a shell gives a command whose output pipe was closed."""
 
 
 class _State:
@@ -420,9 +422,15 @@ def annotate(
     "--duration",
     "duration_s",
     type=float,
-    help="New duration in seconds (of the whole trajectory, or of --movement).",
+    help="New duration in seconds (of the whole trajectory, its rests scaled with its "
+    "movements; or of --movement).",
 )
-@click.option("--speed", type=float, help="Speed factor (2 = twice as fast).")
+@click.option(
+    "--speed",
+    type=float,
+    help="Speed factor of the movements (2 = twice as fast; the rests keep their length, "
+    "as --time's do; --duration scales them too).",
+)
 @click.option(
     "--movement",
     "movements",
@@ -1057,6 +1065,10 @@ def _run(args: list[str], debug: bool) -> int:
     except KeyboardInterrupt:
         click.echo(f"labanrec: interrupted{_what(args)}", err=True)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of stdout left (labanrec ... | head): not an error
+        with contextlib.suppress(OSError):  # no flush of what is left at exit to fail again
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except OSError as exc:  # a folder that cannot be written, a disk that is full: the user's
         if debug:
             traceback.print_exc()
