@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from labanrec import robot
-from labanrec.errors import CheckFailed
+from labanrec.errors import InputError
 from labanrec.io import mcapfile
 from labanrec.io.mcapfile import RecordingWriter
 from labanrec.io.recording import read_recording
@@ -475,11 +475,22 @@ def test_bad_input_and_options(tmp_path: Path) -> None:
         assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.mcap"]
 
 
-def test_move_to_start_collision_is_refused(tmp_path: Path) -> None:
-    """A start pose whose move to the log would hit the floor is refused (exit 1)."""
+def test_a_start_pose_in_contact_is_refused(tmp_path: Path) -> None:
+    """A --from-pose with the forearm in the floor is the user's input in contact: refused
+    before anything moves, naming the contact and the fix (exit 2; it had been 'the move
+    to start would collide at 0.00 s into it', exit 1, no fix). One just out of the floor
+    replays."""
     low = (0.0, 1.7, 0.0, -1.2, 0.0, 1.0, 0.8)  # the forearm in the floor
-    with pytest.raises(CheckFailed, match="collide"):
+    with pytest.raises(
+        InputError,
+        match=r"--from-pose puts the arm in contact \(contact "
+        r"between world and panda_link5 \(floor\)\): give a pose out of contact",
+    ):
         replay(RECORDINGS / "sad.mcap", tmp_path / "x.mcap", ReplayOptions(from_pose_rad=low))
+    assert not (tmp_path / "x.mcap").exists()
+    above = (0.0, 1.2, 0.0, -1.0, 0.0, 1.0, 0.8)
+    replay(RECORDINGS / "sad.mcap", tmp_path / "x.mcap",
+           ReplayOptions(from_pose_rad=above, dry_run=True))  # fmt: skip
 
 
 def test_log_written_as_it_runs_holds_the_result_and_nothing_is_left_on_failure(

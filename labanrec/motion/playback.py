@@ -833,7 +833,18 @@ def check_collision_free(
 
     A real arm's controller refuses such a command too (the Panda's self-collision
     avoidance reflex); in the simulation the run would make a safety stop there.
+
+    Raises:
+        CheckFailed: the stream makes contact.
+        InputError: the ``--from-pose`` itself is in contact (before anything moves).
     """
+    if options.from_pose_rad is not None:
+        hit = scene.first_contact(sim.model, sim.data, sim.ids, plan.start_pose_rad[None, :],
+                                  plan.finger_m)  # fmt: skip
+        sim.reset(plan.start_pose_rad)
+        if hit is not None:
+            raise InputError(f"--from-pose puts the arm in contact ({hit[1]}): give a pose "
+                             "out of contact", path=trajectory.source)  # fmt: skip
     found = _first_contact(sim, plan, trajectory, options)
     if found is None:
         return
