@@ -75,13 +75,16 @@ def _message(rng: np.random.Generator, k: int, names: list[str]) -> dict[str, An
     n = len(names)
     effort = rng.normal(size=n)
     effort[k % n] = [-0.0, np.nan, np.inf, 5e-324][k % 4]
+    position = 0.1 * rng.normal(size=n)
+    if names == NAMES:  # the fingers inside their range (0..0.04 m), as the readers require
+        position[-2:] = 0.02 + 0.01 * np.tanh(10.0 * position[-2:])
     return {
         "header": {
             "stamp": {"sec": stamp_ns // 10**9, "nanosec": stamp_ns % 10**9},
             "frame_id": FRAME,
         },
         "name": names,
-        "position": (0.1 * rng.normal(size=n)).tolist(),
+        "position": position.tolist(),
         "velocity": rng.normal(size=n).tolist(),
         "effort": effort.tolist(),
     }
