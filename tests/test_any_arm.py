@@ -283,10 +283,12 @@ def test_replay_start_tolerance_and_from_pose_of_the_arm(files: dict[str, Path])
     result = _run("replay", files["ur5"], "--dry-run", "--quiet")
     assert result.returncode == 0, result.stderr
     assert "preflight ok" in result.stdout
-    # the UR5's own collision geometry: a start pose with the forearm in the floor
+    # the UR5's own collision geometry: a start pose with the forearm in the floor (the
+    # user's pose in contact: refused as input)
     result = _run("replay", files["ur5"], "--dry-run", "--quiet", "--from-pose", "0,0,1.57,0,0,0")
-    assert result.returncode == 1
-    assert "would collide" in result.stderr and "forearm_link" in result.stderr
+    assert result.returncode == 2
+    assert "--from-pose puts the arm in contact" in result.stderr
+    assert "forearm_link" in result.stderr
 
 
 def test_replay_start_tolerance_on_another_arm(files: dict[str, Path], tmp_path: Path) -> None:

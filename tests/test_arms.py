@@ -153,3 +153,62 @@ def test_a_collision_mesh_mujoco_cannot_read_is_one_error(tmp_path: Path) -> Non
     with pytest.raises(InputError, match=r"not \.dae") as info:
         scene.build_spec(arm=load_arm(urdf))
     assert info.value.path == str(urdf.resolve())
+
+
+def test_a_users_urdf_is_read_as_its_own_arm_and_its_mistakes_named(tmp_path: Path) -> None:
+    """The Panda's URDF renamed (my_joint1.., fingers my_finger_joint1..): its joints were
+    taken for the xArm 7's joint1.. (by their suffix) wherever its description could not be
+    used, and its default end effector was a finger (8 joints, the prismatic one among
+    them). Now a generic name is matched only exactly or under a namespace, the default end
+    effector leaves the gripper out, and the URDF's mistakes are named: lengths in
+    millimetres, limits in degrees, a continuous joint (given limits by a limits file), a
+    mimic joint or fewer than 4 joints on the chain asked for."""
+    from labanrec.io.trajectory import infer_arm
+
+    mine = [f"my_joint{i}" for i in range(1, 8)]
+    assert infer_arm(mine) is None
+    assert infer_arm([f"xarm/joint{i}" for i in range(1, 8)]).name == "xarm7"  # type: ignore[union-attr]
+    assert infer_arm([f"joint{i}" for i in range(1, 8)]).name == "xarm7"  # type: ignore[union-attr]
+    assert infer_arm([f"left_panda_joint{i}" for i in range(1, 8)]).name == "panda"  # type: ignore[union-attr]
+    text = (builtin_arm("panda").urdf_text.replace("panda_joint", "my_joint")
+            .replace("panda_finger_joint", "my_finger_joint"))  # fmt: skip
+    urdf = tmp_path / "myarm.urdf"
+    urdf.write_text(text)
+    arm = load_arm(urdf)
+    assert arm.joint_names == tuple(mine) and arm.ee_frame == "panda_hand_tcp"
+
+    def refused(edited: str, match: str, **options: object) -> None:
+        path = tmp_path / "variant.urdf"
+        path.write_text(edited)
+        with pytest.raises(InputError, match=match):
+            load_arm(path, **options)  # type: ignore[arg-type]
+
+    import re
+
+    def in_mm(match: re.Match[str]) -> str:
+        return 'xyz="' + " ".join(str(float(v) * 1000) for v in match[1].split()) + '"'
+
+    millimetres = re.sub(r'xyz="([^"]+)"', in_mm, text)
+    refused(millimetres, r"add up to \d+(\.\d+)? m, more than an arm's 5 m: lengths in millimetres")
+    degrees = text.replace('lower="-2.8973" upper="2.8973"', 'lower="-166" upper="166"')
+    refused(degrees, r"joint 'my_joint1' turns 332 rad .* limits in degrees\?")
+    continuous = re.sub(r'(<joint name="my_joint7" type=)"revolute"', r'\1"continuous"', text)
+    refused(continuous, r"joint 'my_joint7' has no position limits \(a continuous joint, or no "
+                        r"<limit>\) in the URDF; give q_min_rad in a limits file")  # fmt: skip
+    limits = tmp_path / "limits.yaml"
+    limits.write_text("q_min_rad: [-2.9, -1.76, -2.9, -3.07, -2.9, -0.02, -3.0]\n"
+                      "q_max_rad: [2.9, 1.76, 2.9, -0.07, 2.9, 3.75, 3.0]\n")  # fmt: skip
+    (tmp_path / "variant.urdf").write_text(continuous)
+    assert load_arm(tmp_path / "variant.urdf", limits_file=limits).limits.q_max_rad[6] == 3.0
+    seventh = '<joint name="my_joint7" type="revolute">'
+    mimic = text.replace(seventh, seventh + '<mimic joint="my_joint6"/>')
+    refused(
+        mimic,
+        r"joint 'my_joint7' on the way to 'panda_hand_tcp' is a mimic joint",
+        ee_frame="panda_hand_tcp",
+    )
+    refused(
+        text,
+        r"2 joints lead to 'panda_link2': labanrec reads arms of at least 4",
+        ee_frame="panda_link2",
+    )

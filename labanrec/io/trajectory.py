@@ -26,6 +26,7 @@ which is what the descriptors work on, whatever the input rate.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -210,13 +211,23 @@ def _robot_option(arm: Arm) -> str:
     return str(arm.urdf_path)
 
 
+_GENERIC_JOINT = re.compile(r"joint_?\d+")
+"""Joint names any arm may have (the xArm 7's ``joint1``..): another arm's ``my_joint1`` ends
+in them."""
+
+
 def infer_arm(names: Sequence[str]) -> Arm | None:
     """The first built-in arm (``panda``, ``fr3``, ...) all of whose joints ``names``
     holds (exactly or with a common prefix; two such arms in one message are still of that
-    kind), or None."""
+    kind), or None. An arm whose joint names are generic (``joint1``.., the xArm 7's) is
+    taken only exactly or under a namespace (``xarm/joint1``): ``my_joint1``.. of a
+    user's URDF had been read as the xArm 7's."""
     for name in BUILTIN_ARMS:
         arm = builtin_arm(name)
-        if _complete_prefixes(names, arm.joint_names):
+        prefixes = _complete_prefixes(names, arm.joint_names)
+        if all(_GENERIC_JOINT.fullmatch(j) for j in arm.joint_names):
+            prefixes = [p for p in prefixes if p == "" or p.endswith("/")]
+        if prefixes:
             return arm
     return None
 

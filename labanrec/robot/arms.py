@@ -48,6 +48,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -70,6 +71,14 @@ DEFAULT_DTAU_MAX_NM_S = 1000.0
 LIMITS_FILE_MAX_BYTES = 256 * 1024
 EE_FRAME_GUESSES: tuple[str, ...] = ("tool0", "link_eef", "ee_link", "tcp", "flange")
 """Frame names taken as the end effector of a URDF given without ``--ee-frame``."""
+_GRIPPER = re.compile(r"finger|gripper|jaw|claw|knuckle", re.IGNORECASE)
+"""Names of a gripper's links and joints: not the arm's end effector by default."""
+MIN_ARM_JOINTS = 4
+"""The fewest joints labanrec reads as an arm (the posture descriptors of Shape Form need
+a shoulder, an elbow and a wrist)."""
+MAX_REACH_M = 5.0
+"""A chain longer than this (its joint origins' offsets added up) is refused as written in
+other units (millimetres: a Panda of 1.2 km)."""
 
 FR3_LIMITS = JointLimits(
     q_min_rad=frozen_array((-2.9007, -1.8361, -2.9007, -3.0770, -2.8763, 0.4398, -3.0508)),
@@ -202,7 +211,7 @@ def _chain(root: ET.Element, ee_frame: str | None, where: str) -> tuple[list[ET.
         guesses = [name for name in EE_FRAME_GUESSES if name in links]
         if guesses:
             ee_frame = guesses[0]
-        else:  # the deepest link, the last of them in the file
+        else:  # the deepest link, the last of them in the file, not of a gripper
 
             def depth(link: str) -> int:
                 n = 0
@@ -212,7 +221,25 @@ def _chain(root: ET.Element, ee_frame: str | None, where: str) -> tuple[list[ET.
                     n += 1
                 return n
 
-            ee_frame = max(reversed(links), key=depth) if links else ""
+            def of_the_arm(link: str) -> bool:
+                """No gripper joint on the way to it: a prismatic or mimic joint, or one or
+                a link named as a gripper's (a finger's revolute joint, a jaw)."""
+                n = 0
+                while link in by_child and n <= len(joints):
+                    joint = by_child[link]
+                    if _GRIPPER.search(link) or (
+                        joint.get("type") != "fixed"
+                        and (joint.get("type") == "prismatic" or joint.find("mimic") is not None
+                             or _GRIPPER.search(joint.get("name", "")))
+                    ):  # fmt: skip
+                        return False
+                    parent = joint.find("parent")
+                    link = "" if parent is None else parent.get("link", "")
+                    n += 1
+                return True
+
+            candidates = [link for link in links if of_the_arm(link)] or links
+            ee_frame = max(reversed(candidates), key=depth) if candidates else ""
     if ee_frame not in links:
         raise InputError(f"the URDF has no link {ee_frame!r} for the end effector "
                          f"(links: {', '.join(links[:12])})", path=where)  # fmt: skip
@@ -227,6 +254,16 @@ def _chain(root: ET.Element, ee_frame: str | None, where: str) -> tuple[list[ET.
     chain.reverse()
     if not chain:
         raise InputError(f"no movable joint leads to {ee_frame!r}", path=where)
+    mimic = next((j for j in chain if j.find("mimic") is not None), None)
+    if mimic is not None:
+        raise InputError(f"joint {mimic.get('name')!r} on the way to {ee_frame!r} is a mimic "
+                         "joint (it moves with another): an arm's joints move on their own; "
+                         "give --ee-frame a link before it", path=where)  # fmt: skip
+    if len(chain) < MIN_ARM_JOINTS:
+        raise InputError(f"{len(chain)} joints lead to {ee_frame!r}: labanrec reads arms of at "
+                         f"least {MIN_ARM_JOINTS} (its posture descriptors need a shoulder, an "
+                         "elbow and a wrist); give --ee-frame a link further on",
+                         path=where)  # fmt: skip
     return chain, ee_frame
 
 
@@ -261,13 +298,13 @@ def arm_from_urdf_text(
     urdf_limits: dict[str, list[float]] = {k: [] for k in ("lo", "hi", "dq", "tau")}
     for joint in chain:
         limit = joint.find("limit")
-        if joint.get("type") == "continuous" or limit is None:
-            raise InputError(f"joint {joint.get('name')!r} has no position limits; labanrec "
-                             "needs them (give them in the URDF)", path=where)  # fmt: skip
-        urdf_limits["lo"].append(_float(limit, "lower", math.nan))
-        urdf_limits["hi"].append(_float(limit, "upper", math.nan))
-        urdf_limits["dq"].append(_float(limit, "velocity", math.nan))
-        urdf_limits["tau"].append(_float(limit, "effort", math.nan))
+        # A continuous joint has no position limits in its URDF (a lower and upper there
+        # are ignored, as ROS does): a limits file gives them.
+        ranged = limit is not None and joint.get("type") != "continuous"
+        urdf_limits["lo"].append(_float(limit, "lower", math.nan) if ranged else math.nan)  # type: ignore[arg-type]
+        urdf_limits["hi"].append(_float(limit, "upper", math.nan) if ranged else math.nan)  # type: ignore[arg-type]
+        urdf_limits["dq"].append(math.nan if limit is None else _float(limit, "velocity", math.nan))
+        urdf_limits["tau"].append(math.nan if limit is None else _float(limit, "effort", math.nan))
     values: dict[str, Any] = {
         "q_min_rad": urdf_limits["lo"],
         "q_max_rad": urdf_limits["hi"],
@@ -285,10 +322,37 @@ def arm_from_urdf_text(
                          f"{', '.join(LIMIT_FIELDS)}, ee_frame, home_q_rad, source",
                          path=where)  # fmt: skip
     values.update(overrides)
+    names = [joint.get("name", "") for joint in chain]
+    unranged = "position limits (a continuous joint, or no <limit>)"
+    for key, what in (("q_min_rad", unranged), ("q_max_rad", unranged),
+                      ("dq_max_rad_s", "velocity limit"),
+                      ("tau_max_nm", "torque limit")):  # fmt: skip
+        given = values[key]
+        if isinstance(given, list) and len(given) == dof:
+            missing = [n for n, v in zip(names, given, strict=True)
+                       if isinstance(v, float) and math.isnan(v)]  # fmt: skip
+            if missing:
+                raise InputError(f"joint {missing[0]!r} has no {what} in the URDF; give "
+                                 f"{key} in a limits file (--limits FILE)", path=where)  # fmt: skip
     arrays = {key: _per_joint(key, value, dof, where) for key, value in values.items()}
     limits = JointLimits(**arrays)
     if np.any(limits.q_min_rad >= limits.q_max_rad):
-        raise InputError("a joint's lower position limit is not below its upper one", path=where)
+        j = int(np.argmax(limits.q_min_rad >= limits.q_max_rad))
+        raise InputError(f"joint {names[j]!r}: its lower position limit "
+                         f"{limits.q_min_rad[j]:g} is not below its upper one "
+                         f"{limits.q_max_rad[j]:g}", path=where)  # fmt: skip
+    revolute = np.array([joint.get("type") != "prismatic" for joint in chain])
+    wide = revolute & (limits.q_max_rad - limits.q_min_rad > 4.0 * math.pi + 1e-9)
+    if wide.any():
+        j = int(np.argmax(wide))
+        raise InputError(f"joint {names[j]!r} turns {limits.q_max_rad[j] - limits.q_min_rad[j]:g}"
+                         " rad between its limits, more than two turns: limits in degrees? "
+                         "(URDF limits are radians)", path=where)  # fmt: skip
+    reach = sum(_origin_length(joint) for joint in chain)
+    if reach > MAX_REACH_M:
+        raise InputError(f"its joints' origins add up to {reach:g} m, more than an arm's "
+                         f"{MAX_REACH_M:g} m: lengths in millimetres? (URDF lengths are "
+                         "metres)", path=where)  # fmt: skip
     for key in LIMIT_FIELDS[2:]:
         if np.any(getattr(limits, key) <= 0.0):
             raise InputError(f"{key}: every limit must be positive (a URDF <limit> without "
@@ -319,6 +383,16 @@ def arm_from_urdf_text(
         home_q_rad=home_q,
         limits_source=limits_source,
     )
+
+
+def _origin_length(joint: ET.Element) -> float:
+    """The length of a URDF joint's ``<origin xyz>`` (0 without one)."""
+    origin = joint.find("origin")
+    try:
+        xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "").split()]
+    except ValueError:
+        return 0.0
+    return math.sqrt(sum(v * v for v in xyz))
 
 
 def _per_joint(key: str, value: Any, dof: int, where: str) -> FloatArray:
