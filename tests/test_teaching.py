@@ -5,9 +5,11 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from labanrec.laban.expressions import BUILTIN_EXPRESSIONS
 from labanrec.sim.teaching import TEACHING_TABLE, plan_hand
+from tests.conftest import RECORDINGS
 
 DT = 0.001
 
@@ -125,3 +127,25 @@ def test_same_seed_same_plan_other_seed_differs() -> None:
     a, b, c = (plan_hand(e, dt_s=DT, seed=s).position_m for s in (3, 3, 4))
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_a_take_beyond_the_acceleration_limit_fails_its_check() -> None:
+    """The check had looked at positions and velocities only, and a take on a user's arm
+    whose joint 6 reached 1.54 of its acceleration limit was called 'inside the limits'
+    (then refused by replay). Shy checked against an arm whose acceleration limit is a
+    tenth of its peak fails, naming the joint; as it is, it passes."""
+    from labanrec.robot.arms import builtin_arm
+    from labanrec.sim.checks import check_recording
+
+    source = RECORDINGS / "shy.mcap"
+    report = check_recording(source)
+    assert report.violations == [] and 0.0 < report.acceleration_ratio < 1.0
+    panda = builtin_arm("panda")
+    tenth = panda.limits.ddq_max_rad_s2 * report.acceleration_ratio / 10
+    slow = replace(panda, limits=replace(panda.limits, ddq_max_rad_s2=tenth))
+    failed = check_recording(source, slow)
+    assert failed.acceleration_ratio == pytest.approx(10.0)
+    assert failed.violations == [
+        f"acceleration limit exceeded (10.00 of {report.acceleration_joint}'s; labanrec replay "
+        "names the --rate that keeps it)"
+    ]

@@ -279,7 +279,8 @@ def _check_take(*paths: Path, arm: Arm) -> None:
         worst_mm = max(report.waypoint_errors_m) * 1000
         form = f", {report.form} held" if report.form else ""
         click.echo(f"check {path}: waypoints A, B, C, A passed in order (within "
-                   f"{worst_mm:.1f} mm), inside the limits, no contact{form}")  # fmt: skip
+                   f"{worst_mm:.1f} mm), inside the position, velocity and acceleration "
+                   f"limits, no contact{form}")  # fmt: skip
     if len(failed) == 1:
         raise CheckFailed(f"the take fails its check (kept): {failed[0][1]}", path=failed[0][0])
     if failed:

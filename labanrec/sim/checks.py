@@ -2,12 +2,13 @@
 
 Read back from the file (not from the simulation), so they check what every later
 stage will read: the end effector passes each waypoint in the order A, B, C, A; every
-joint stays inside the position and velocity limits; the last joint (joint 7, Strong
-Weight) stays still; the arm touches neither itself nor the floor at any recorded sample
-(MuJoCo's collision detection on the arm's collision meshes: a taught take that does
-would be refused by ``labanrec replay``, as a real arm's self-collision avoidance would
-stop it). The arm is the one given, or the built-in arm whose joints the file carries
-(the Panda's first).
+joint stays inside the position, velocity and acceleration limits (the acceleration by
+finite differences of the recorded positions, as a replay's preflight judges it); the
+last joint (joint 7, Strong Weight) stays still; the arm touches neither itself nor the
+floor at any recorded sample (MuJoCo's collision detection on the arm's collision meshes:
+a taught take that does would be refused by ``labanrec replay``, as a real arm's
+self-collision avoidance would stop it). The arm is the one given, or the built-in arm
+whose joints the file carries (the Panda's first).
 """
 
 from __future__ import annotations
@@ -50,6 +51,10 @@ class TeachingReport:
         j7_range_deg: Range of the last joint (joint 7 of a 7-DoF arm).
         position_margin_rad: Smallest distance to a position limit (negative = violated).
         velocity_ratio: Largest |dq| / dq_max over the arm joints.
+        acceleration_ratio: Largest |ddq| / ddq_max over the arm joints, by finite
+            differences of the recorded positions at their times (what a replay's
+            preflight judges).
+        acceleration_joint: The joint where it is largest.
         strong: The take's expression has Strong Weight (the last joint held still).
         contact: The first contact of the robot at a recorded sample ("" when none).
         contact_s: When it happened (None when none).
@@ -66,6 +71,8 @@ class TeachingReport:
     j7_range_deg: float
     position_margin_rad: float
     velocity_ratio: float
+    acceleration_ratio: float = 0.0
+    acceleration_joint: str = ""
     strong: bool = True
     contact: str = ""
     contact_s: float | None = None
@@ -103,6 +110,10 @@ class TeachingReport:
         elif self.form and self.form_share < held:
             out.append(f"Shape Form {self.form} held {self.form_share:.0%} of the take "
                        f"(a held form: {held:.0%})")  # fmt: skip
+        if self.acceleration_ratio > 1.0:
+            out.append(f"acceleration limit exceeded ({self.acceleration_ratio:.2f} of "
+                       f"{self.acceleration_joint}'s; labanrec replay names the --rate that "
+                       "keeps it)")  # fmt: skip
         return out
 
 
@@ -147,6 +158,9 @@ def check_recording(path: str | Path, arm: Arm | None = None) -> TeachingReport:
     margin = float(np.min(np.minimum(q - limits.q_min_rad, limits.q_max_rad - q)))
     dq = batch.velocity[:, index] if batch.velocity.shape[1] else np.gradient(q, t_s, axis=0)
     velocity_ratio = float(np.max(np.abs(dq) / limits.dq_max_rad_s))
+    ddq = np.gradient(np.gradient(q, t_s, axis=0), t_s, axis=0) if len(q) > 2 else 0.0 * q
+    shares = np.max(np.abs(ddq), axis=0) / limits.ddq_max_rad_s2
+    worst = int(np.argmax(shares))
     contact = _first_contact(arm, q, _held_positions(arm, batch.names, batch.position))
     form = _form_of(session)
     form_read, form_share = ("", ""), 1.0
@@ -163,6 +177,8 @@ def check_recording(path: str | Path, arm: Arm | None = None) -> TeachingReport:
         j7_range_deg=float(np.degrees(np.ptp(q[:, -1]))),
         position_margin_rad=margin,
         velocity_ratio=velocity_ratio,
+        acceleration_ratio=float(shares[worst]),
+        acceleration_joint=arm.joint_names[worst],
         strong=_weight_of(session) != "light",
         contact="" if contact is None else contact[1],
         contact_s=None if contact is None else float(t_s[contact[0]]),
