@@ -93,7 +93,8 @@ def test_a_bad_limits_file_is_one_error_naming_it(
     limits.write_text(content)
     with pytest.raises(InputError, match=message) as info:
         load_arm(_xarm_urdf(), limits_file=limits)
-    assert info.value.path is not None
+    # The limits file is named, not the URDF its values go on (it had been the URDF).
+    assert info.value.path == str(limits)
 
 
 def test_an_unknown_robot_names_the_choices() -> None:
@@ -212,3 +213,14 @@ def test_a_users_urdf_is_read_as_its_own_arm_and_its_mistakes_named(tmp_path: Pa
         r"2 joints lead to 'panda_link2': labanrec reads arms of at least 4",
         ee_frame="panda_link2",
     )
+
+
+def test_a_built_in_arm_cut_short_keeps_its_limits_for_its_joints() -> None:
+    """--robot xarm7 --ee-frame link5: the built-in's limits were given for its 7 joints
+    to a chain of 5 ("q_min_rad: expected a number or a list of 5 numbers", no such key
+    given); they are now those of the 5 joints on it."""
+    xarm = builtin_arm("xarm7")
+    short = load_arm("xarm7", ee_frame="link5")
+    assert short.joint_names == xarm.joint_names[:5]
+    np.testing.assert_array_equal(short.limits.q_max_rad, xarm.limits.q_max_rad[:5])
+    np.testing.assert_array_equal(short.home_q_rad, xarm.home_q_rad[:5])

@@ -50,7 +50,7 @@ import functools
 import math
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -283,17 +283,25 @@ def arm_from_urdf_text(
     name: str | None = None,
     urdf_path: Path | None = None,
     overrides: Mapping[str, Any] | None = None,
+    limits_file: str | Path | None = None,
 ) -> Arm:
     """An arm from a URDF's text: its chain to ``ee_frame`` and the URDF's limits, with
-    ``overrides`` (a limits file's contents, :func:`read_limits_file`) on top.
+    ``overrides`` (a limits file's contents, :func:`read_limits_file`) on top; a bad value
+    of those is named by ``limits_file`` when given (the YAML, not the URDF).
 
     Raises:
         InputError: no such frame, no movable joint, a joint without limits, bad numbers.
     """
     where = str(source)
+    from_file = frozenset(overrides or {})
+
+    def of(key: str) -> str:
+        """The file a value comes from: the limits file's keys there, else the URDF."""
+        return str(limits_file) if limits_file is not None and key in from_file else where
+
     root = ET.fromstring(text)
     overrides = dict(overrides or {})
-    chain, ee = _chain(root, overrides.pop("ee_frame", None) or ee_frame, where)
+    chain, ee = _chain(root, overrides.pop("ee_frame", None) or ee_frame, of("ee_frame"))
     dof = len(chain)
     urdf_limits: dict[str, list[float]] = {k: [] for k in ("lo", "hi", "dq", "tau")}
     for joint in chain:
@@ -320,21 +328,21 @@ def arm_from_urdf_text(
     if unknown:
         raise InputError(f"unknown limits key {unknown[0]!r}; the keys are "
                          f"{', '.join(LIMIT_FIELDS)}, ee_frame, home_q_rad, source",
-                         path=where)  # fmt: skip
+                         path=of(unknown[0]))  # fmt: skip
     values.update(overrides)
     names = [joint.get("name", "") for joint in chain]
     unranged = "position limits (a continuous joint, or no <limit>)"
     for key, what in (("q_min_rad", unranged), ("q_max_rad", unranged),
                       ("dq_max_rad_s", "velocity limit"),
                       ("tau_max_nm", "torque limit")):  # fmt: skip
-        given = values[key]
-        if isinstance(given, list) and len(given) == dof:
-            missing = [n for n, v in zip(names, given, strict=True)
+        value = values[key]
+        if isinstance(value, list) and len(value) == dof:
+            missing = [n for n, v in zip(names, value, strict=True)
                        if isinstance(v, float) and math.isnan(v)]  # fmt: skip
             if missing:
                 raise InputError(f"joint {missing[0]!r} has no {what} in the URDF; give "
                                  f"{key} in a limits file (--limits FILE)", path=where)  # fmt: skip
-    arrays = {key: _per_joint(key, value, dof, where) for key, value in values.items()}
+    arrays = {key: _per_joint(key, value, dof, of(key)) for key, value in values.items()}
     limits = JointLimits(**arrays)
     if np.any(limits.q_min_rad >= limits.q_max_rad):
         j = int(np.argmax(limits.q_min_rad >= limits.q_max_rad))
@@ -355,14 +363,20 @@ def arm_from_urdf_text(
                          "metres)", path=where)  # fmt: skip
     for key in LIMIT_FIELDS[2:]:
         if np.any(getattr(limits, key) <= 0.0):
-            raise InputError(f"{key}: every limit must be positive (a URDF <limit> without "
-                             "velocity or effort needs a limits file)", path=where)  # fmt: skip
+            j = int(np.argmax(getattr(limits, key) <= 0.0))
+            raise InputError(f"{key}: every limit must be positive ({names[j]!r}'s is "
+                             f"{getattr(limits, key)[j]:g}; a URDF <limit> without velocity or "
+                             "effort needs a limits file)", path=of(key))  # fmt: skip
     if home is None:
         home_q = frozen_array(0.5 * (limits.q_min_rad + limits.q_max_rad))
     else:
-        home_q = _per_joint("home_q_rad", home, dof, where)
-        if np.any(home_q < limits.q_min_rad) or np.any(home_q > limits.q_max_rad):
-            raise InputError("home_q_rad lies outside the position limits", path=where)
+        home_q = _per_joint("home_q_rad", home, dof, of("home_q_rad"))
+        outside = (home_q < limits.q_min_rad) | (home_q > limits.q_max_rad)
+        if np.any(outside):
+            j = int(np.argmax(outside))
+            raise InputError(f"home_q_rad lies outside the position limits ({names[j]!r} at "
+                             f"{home_q[j]:g}, its range {limits.q_min_rad[j]:g}.."
+                             f"{limits.q_max_rad[j]:g})", path=of("home_q_rad"))  # fmt: skip
     arm_joints = {joint.get("name", "") for joint in chain}
     held = tuple(
         (str(joint.get("name")), 0.0)
@@ -453,13 +467,19 @@ def load_arm(
         arm = builtin_arm(spec)
         if ee_frame is None and not overrides:
             return arm
+        frame = overrides.get("ee_frame") or ee_frame or arm.ee_frame
+        named = limits_file if "ee_frame" in overrides and limits_file is not None else spec
+        chain, _ = _chain(ET.fromstring(arm.urdf_text), frame, str(named))
         return arm_from_urdf_text(
             arm.urdf_text,
-            source=limits_file or spec,
+            source=spec,
             ee_frame=ee_frame or arm.ee_frame,
             name=arm.name,
             urdf_path=arm.urdf_path,
-            overrides={**_limit_values(arm), **overrides},
+            # The built-in's values of the joints on the chain asked for (a shorter one ends
+            # at --ee-frame), then the limits file's.
+            overrides={**_limit_values(arm, [j.get("name", "") for j in chain]), **overrides},
+            limits_file=limits_file,
         )
     path = Path(spec)
     if path.suffix.lower() not in (".urdf", ".xml"):
@@ -472,12 +492,19 @@ def load_arm(
         ee_frame=ee_frame,
         urdf_path=path.resolve(),
         overrides=overrides,
+        limits_file=limits_file,
     )
 
 
-def _limit_values(arm: Arm) -> dict[str, Any]:
+def _limit_values(arm: Arm, joints: Sequence[str] | None = None) -> dict[str, Any]:
+    """An arm's limits and home pose as a limits file's values, of ``joints`` (its own, in
+    chain order: a shorter chain's) when given."""
     out: dict[str, Any] = dict(arm.limits.as_dict())
     out["home_q_rad"] = arm.home_q_rad.tolist()
+    if joints is not None and list(joints) != list(arm.joint_names):
+        keep = [arm.joint_names.index(j) for j in joints if j in arm.joint_names]
+        out = {key: ([value[k] for k in keep] if isinstance(value, list) else value)
+               for key, value in out.items()}  # fmt: skip
     out["source"] = arm.limits_source
     return out
 
