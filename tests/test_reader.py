@@ -102,10 +102,12 @@ def test_a_chunk_crc_mismatch_names_the_chunk(
         load_trajectory(target)
     with pytest.raises(RecordingFormatError, match=f"chunk at byte {start} fails its CRC"):
         read_joint_states(target)
-    assert main(["info", str(target)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith(f"labanrec: error: {target}: chunk at byte {start}"), err
-    assert len(err.splitlines()) == 1
+    # The stages name the chunk too, not the data section its header's CRC lies in.
+    for command in (["info", str(target)], ["annotate", str(target), "--no-write"]):
+        assert main(command) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"labanrec: error: {target}: chunk at byte {start}"), err
+        assert len(err.splitlines()) == 1
 
 
 @functools.cache

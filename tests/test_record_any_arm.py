@@ -32,6 +32,7 @@ from labanrec.sim.checks import check_recording
 from labanrec.sim.record import RecordConfig, record
 from labanrec.sim.session import TeachingSession
 from labanrec.sim.teach_controller import DEFAULT_GAINS, gains_for
+from tests.conftest import RECORDINGS
 
 from .incli import run
 
@@ -321,3 +322,29 @@ def test_a_take_folded_against_a_joint_limit_stays_inside_it(tmp_path: Path) -> 
     j = np.diff(a, axis=0) / 1e-3
     assert np.max(np.abs(a) / limits.ddq_max_rad_s2) < 1.0
     assert np.max(np.abs(j) / limits.dddq_max_rad_s3) < 1.0
+
+
+def test_a_take_reads_back_on_the_arm_it_was_recorded_on(tmp_path: Path) -> None:
+    """Angry recorded on the FR3 with --ee-frame fr3_link8: the file had been read back
+    with the FR3's default end effector (fr3_hand_tcp), every stage measuring another
+    point than the one taught; the session's frame (and limits) are now the file's arm.
+    And a file whose /robot_description is another arm's than its joints (the xArm 7's
+    over the FR3's) names --robot for its joints' arm, not 'leave --robot out'."""
+    from labanrec.cli import main
+    from labanrec.io.info import recording_info
+
+    path = tmp_path / "fr3-link8.mcap"
+    assert main(["record", "angry", "--robot", "fr3", "--ee-frame", "fr3_link8", "-o",
+                 str(path), "--quiet", "--rate", "100"]) in (0, 1)  # fmt: skip
+    assert read_recording(path).trajectory.arm.ee_frame == "fr3_link8"
+    assert recording_info(path).arm.ee_frame == "fr3_link8"  # type: ignore[union-attr]
+    assert read_recording(RECORDINGS / "angry.mcap").trajectory.arm is builtin_arm("panda")
+    other = tmp_path / "other.mcap"
+    with mcapfile.RecordingWriter(other) as writer:
+        mcapfile.copy_records(path, writer, skip_topics=("/robot_description",))
+        writer.write("/robot_description", "std_msgs/msg/String",
+                     {"data": builtin_arm("xarm7").urdf_text}, 0)  # fmt: skip
+    with pytest.raises(InputError, match=r"its joints are the fr3's, but the file's "
+                       r"/robot_description describes the xarm7: give --robot fr3"):  # fmt: skip
+        read_recording(other)
+    assert read_recording(other, arm=builtin_arm("fr3")).trajectory.arm.name == "fr3"

@@ -117,7 +117,12 @@ def recording_info(
     joints: list[JointRange] = []
     types = {c.topic: c.type_name for c in channels}
     topic = joint_topic(path, topic, types, arm=arm, summary=found)
-    arm = resolve_arm(path, robot_description_of(path, types), arm, topic=topic, channels=types)
+    # The arm as recorded (its session's frame and limits); the data section's CRC is
+    # checked below, once the joints' chunks have been checked (their CRCs name a chunk).
+    session = mcapfile.read_metadata(path, verify=False).get("labanrec.session")
+    recorded = session.get("robot") if isinstance(session, dict) else None
+    arm = resolve_arm(path, robot_description_of(path, types), arm, topic=topic, channels=types,
+                      recorded=recorded if isinstance(recorded, dict) else None)  # fmt: skip
     batches = []
     timed: tuple[float | None, str] = (None, "")
     if any(c.topic == topic for c in channels):

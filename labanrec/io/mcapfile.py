@@ -1448,18 +1448,20 @@ def _bounded_metadata(reader: McapReader, path: Path | str) -> list[Metadata]:
         ) from None
 
 
-def read_metadata(path: Path | str) -> dict[str, dict[str, object]]:
+def read_metadata(path: Path | str, *, verify: bool = True) -> dict[str, dict[str, object]]:
     """The metadata records of a recording, with each value JSON-decoded.
 
     labanrec's own records (``labanrec.*``) hold JSON; another tool's value that is not
     JSON text (rosbag2's ``serialized_metadata`` is YAML) is kept as its text.
 
-    Args:
-        path: The recording.
-
     The metadata records lie outside the chunks, whose CRCs the message readers check: the
     file's data section CRC is checked too (:func:`labanrec.io.integrity.check_section_crcs`),
     so a changed value is an error, not the take's own.
+
+    Args:
+        path: The recording.
+        verify: Check the data section's CRC (False: for a caller that checks it later,
+            once the chunks it reads have been checked: their own CRCs name the chunk).
 
     Returns:
         Record name -> key -> value. If several records share a name, the last one wins.
@@ -1473,7 +1475,8 @@ def read_metadata(path: Path | str) -> dict[str, dict[str, object]]:
         lambda reader: _bounded_metadata(reader, path),
         record_size_limit=bounds.METADATA_RECORD_MAX_BYTES,
     )
-    check_section_crcs(path, ("data",))
+    if verify:
+        check_section_crcs(path, ("data",))
     result: dict[str, dict[str, object]] = {}
     for record in records:
         values: dict[str, object] = {}

@@ -25,6 +25,7 @@ from mcap.summary import Summary
 from labanrec.errors import InputError
 from labanrec.io import cdr, mcapfile
 from labanrec.io.channel_reader import first_joint_names, read_channel
+from labanrec.io.integrity import check_section_crcs
 from labanrec.io.metadata_keys import check_metadata_keys
 from labanrec.io.trajectory import (
     JointTrajectory,
@@ -35,7 +36,7 @@ from labanrec.io.trajectory import (
     load_trajectory,
 )
 from labanrec.robot.arm import Arm
-from labanrec.robot.arms import arm_for_description
+from labanrec.robot.arms import arm_for_description, as_recorded
 
 FloatArray = npt.NDArray[np.floating[Any]]
 
@@ -262,6 +263,7 @@ def resolve_arm(
     *,
     topic: str = DEFAULT_JOINT_TOPIC,
     channels: Mapping[str, str] | None = None,
+    recorded: Mapping[str, Any] | None = None,
 ) -> Arm | None:
     """The arm of a recording: ``arm`` when given (``--robot``), else the arm its
     ``/robot_description`` names (:func:`labanrec.robot.arms.arm_for_description`), else
@@ -270,7 +272,9 @@ def resolve_arm(
 
     A description labanrec will not read (a real bag's URDF whose meshes are not installed
     here, a joint without limits) leaves the choice to the joint names of ``topic`` when
-    they name a built-in arm (``channels``: the file's, to look them up).
+    they name a built-in arm (``channels``: the file's, to look them up). ``recorded``:
+    the ``robot`` of the file's ``labanrec.session`` record (its end-effector frame,
+    limits and home pose are the arm's, :func:`labanrec.robot.arms.as_recorded`).
 
     Raises:
         InputError: a /robot_description labanrec will not read, of joints no built-in arm
@@ -279,7 +283,8 @@ def resolve_arm(
     if arm is not None or description is None:
         return arm
     try:
-        return arm_for_description(description, str(path))
+        # As the take was recorded on it: the session's --ee-frame and --limits.
+        return as_recorded(arm_for_description(description, str(path)), recorded)
     except InputError as exc:
         named = _arm_by_names(path, topic, channels)
         if named is not None:
@@ -319,8 +324,17 @@ def arm_of_file(
     channels = _channels_in(found)
     topic = joint_topic(path, topic, channels, arm=arm, summary=found)
     description = robot_description_of(path, channels, summary=found)
-    resolved = resolve_arm(path, description, arm, topic=topic, channels=channels)
+    recorded = None if arm is not None or description is None else _recorded_robot(path)
+    resolved = resolve_arm(path, description, arm, topic=topic, channels=channels,
+                           recorded=recorded)  # fmt: skip
     return resolved or _arm_by_names(path, topic, channels) or default_arm()
+
+
+def _recorded_robot(path: Path) -> Mapping[str, Any] | None:
+    """The ``robot`` of a file's ``labanrec.session`` record, or None."""
+    session = mcapfile.read_metadata(path).get(SESSION_METADATA)
+    robot = None if not isinstance(session, Mapping) else session.get("robot")
+    return robot if isinstance(robot, Mapping) else None
 
 
 def read_recording(
@@ -345,11 +359,29 @@ def read_recording(
     topic = joint_topic(path, topic, channels, joints=joints, arm=arm, summary=found,
                         names_of=names_of)  # fmt: skip
     description = robot_description_of(path, channels, summary=found)
-    chosen = resolve_arm(path, description, arm, topic=topic, channels=channels)
+    # The data section's CRC is checked once the joints' chunks are (their CRCs name the
+    # chunk): below, before anything read is returned.
+    metadata = mcapfile.read_metadata(path, verify=False)
+    session = metadata.get(SESSION_METADATA)
+    recorded = session.get("robot") if isinstance(session, Mapping) else None
+    chosen = resolve_arm(path, description, arm, topic=topic, channels=channels,
+                         recorded=recorded if isinstance(recorded, Mapping) else None)  # fmt: skip
     held = _held_topic(topic, channels, chosen, names_of)
-    trajectory = load_trajectory(path, topic=topic, joints=joints, arm=chosen, summary=found,
-                                 held_topic=held)  # fmt: skip
-    metadata = mcapfile.read_metadata(path)
+    try:
+        trajectory = load_trajectory(path, topic=topic, joints=joints, arm=chosen,
+                                     summary=found, held_topic=held)  # fmt: skip
+    except InputError as exc:
+        other = infer_arm(names_of(topic)) if arm is None and chosen is not None else None
+        if other is None or chosen is None or other.name == chosen.name or joints is not None:
+            raise
+        # The description is another arm's (no --robot was given to leave out).
+        raise InputError(
+            f"{topic}: its joints are the {other.name}'s, but the file's "
+            f"{ROBOT_DESCRIPTION_TOPIC} describes the {chosen.name}: give "
+            f"--robot {other.name} (or the arm's URDF)",
+            path=path,
+        ) from exc
+    check_section_crcs(path, ("data",))
     check_metadata_keys(metadata, Path(path))
     waypoints, names = waypoints_of(metadata)
     return Recording(

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -543,6 +544,41 @@ def arm_for_description(text: str, source: str) -> Arm:
         if arm.joint_names == builtin.joint_names:
             return arm
     return arm_from_urdf_text(text, source=source)
+
+
+def as_recorded(arm: Arm, robot: Mapping[str, Any] | None) -> Arm:
+    """``arm`` (a file's, from its /robot_description) as the take was recorded on it: the
+    end-effector frame, limits and home pose its ``labanrec.session`` record's ``robot``
+    holds (a ``--ee-frame`` or ``--limits`` given to ``record``), where they differ and
+    name the same joints; else ``arm`` itself."""
+    if not isinstance(robot, Mapping):
+        return arm
+    ee, limits, home = robot.get("ee_frame"), robot.get("limits"), robot.get("home_q_rad")
+    if not isinstance(ee, str) or not isinstance(limits, Mapping):
+        return arm
+    same = ee == arm.ee_frame and limits == arm.limits.as_dict() and (
+        home is None or list(home) == arm.home_q_rad.tolist())  # fmt: skip
+    if same:
+        return arm
+    try:
+        values = json.dumps({**limits, **({} if home is None else {"home_q_rad": home})},
+                            sort_keys=True)  # fmt: skip
+        recorded = _rebuilt(arm.urdf_text, arm.name, ee, values, arm.limits_source,
+                            arm.urdf_path)  # fmt: skip
+    except (InputError, TypeError, ValueError):
+        return arm  # a record labanrec cannot use: the description's arm stands
+    if list(robot.get("arm_joint_names") or recorded.joint_names) != list(recorded.joint_names):
+        return arm
+    return recorded
+
+
+@functools.cache
+def _rebuilt(text: str, name: str, ee_frame: str, values: str, source: str,
+             urdf_path: Path | None) -> Arm:  # fmt: skip
+    """One arm object per description, frame and limits (its kinematics are cached by it)."""
+    overrides = {**json.loads(values), "source": f"the take's record ({source})"}
+    return arm_from_urdf_text(text, source=name, ee_frame=ee_frame, name=name,
+                              urdf_path=urdf_path, overrides=overrides)  # fmt: skip
 
 
 def _child_of(root: ET.Element, joint_name: str) -> str:
