@@ -520,3 +520,17 @@ def test_doctor_finds_the_retimed_and_replayed_files_of_a_6_joint_arm_clean(
         assert arm["name"] == "ur5" and arm["joint_names"] == list(builtin_arm("ur5").joint_names)
     controller = read_recording(replayed).metadata["labanrec.replay"]["controller"]
     assert len(controller["kp_nm_rad"]) == 6  # the UR5's own gains
+
+
+def test_the_figure_draws_the_lines_the_arm_is_taught_on(files: dict[str, Path]) -> None:
+    """plot and view drew the Panda's lines A, B, C for every arm: the xArm 7's are scaled
+    to its reach (its waypoints lie on those), y = +-0.25 m times its scale."""
+    from labanrec.robot.workspace import lines_for, reach_scale
+    from labanrec.viz.plot import plot_data
+
+    data = plot_data(files["xarm7"])
+    xarm = builtin_arm("xarm7")
+    assert reach_scale(xarm) < 0.9
+    for name, line in lines_for(xarm).items():
+        np.testing.assert_allclose(data.lines[name][0], line.start_m)
+    assert abs(data.lines["A"][0][1]) == pytest.approx(0.25 * reach_scale(xarm))

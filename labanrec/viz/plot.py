@@ -62,7 +62,9 @@ def plot_data(path: str | Path, topic: str = "/joint_states",
         measured = annotate_trajectory(path, topic=topic, arm=arm)
     annotation, kin = measured.annotation, measured.kinematics
     lines: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
-        name: (tuple(line.start_m), tuple(line.end_m)) for name, line in workspace.LINES.items()
+        # scaled to the arm's reach, as its takes are taught on them
+        name: (tuple(line.start_m), tuple(line.end_m))
+        for name, line in workspace.lines_for(measured.trajectory.arm).items()
     }
     waypoints = None if measured.recording is None else measured.recording.waypoints_m
     title = path.name

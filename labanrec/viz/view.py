@@ -180,12 +180,15 @@ def _log_robot(rec: Any, urdf: Path, prefix: str, time_s: np.ndarray, q_rad: np.
     _log_motion(rec, tree, prefix, time_s, q_rad, finger_m, robot_arm)
 
 
-def _log_scene(rec: Any, name: str, waypoints_m: np.ndarray | None, frame: str) -> None:
-    """The lines A, B, C and the waypoints (static)."""
+def _log_scene(rec: Any, name: str, waypoints_m: np.ndarray | None, frame: str,
+               arm: Arm | None = None) -> None:  # fmt: skip
+    """The lines A, B, C scaled to ``arm``'s reach, as its takes are taught on them (the
+    Panda's had been drawn for the xArm 7, off its waypoints), and the waypoints (static)."""
 
-    lines = {k: (line.start_m, line.end_m) for k, line in workspace.LINES.items()}
+    scaled = workspace.lines_for(arm)
+    lines = {k: (line.start_m, line.end_m) for k, line in scaled.items()}
     rec.log(f"{name}/lines", rr.LineStrips3D([np.array(v) for v in lines.values()],
-            colors=[line.rgba[:3] for line in workspace.LINES.values()], radii=0.006,
+            colors=[line.rgba[:3] for line in scaled.values()], radii=0.006,
             labels=list(lines)), static=True)  # fmt: skip
     _in_base_frame(rec, f"{name}/lines", frame)
     if waypoints_m is not None and len(waypoints_m):
@@ -237,7 +240,7 @@ class LiveView:
             self._command_tree = (
                 _robot_tree(self._rec, urdf, f"{self._name}_command") if commanded else None
             )
-        _log_scene(self._rec, self._name, waypoints_m, frame)
+        _log_scene(self._rec, self._name, waypoints_m, frame, self._arm)
         serve.check_running(self._viewer)  # before the simulation, not after it
         if commanded:  # a replay: the commanded arm stands on the measured one's base
             command = f"{self._name}_command"
@@ -422,7 +425,7 @@ def _log_file(rec: Any, urdf: Path, path: Path, name: str, topic: str, topics: s
             float(np.max(speed))), radii=0.003), static=True)  # fmt: skip
     _in_base_frame(rec, f"{name}/ee_path", frame)
     waypoints = None if measured.recording is None else measured.recording.waypoints_m
-    _log_scene(rec, name, waypoints, frame)
+    _log_scene(rec, name, waypoints, frame, robot_arm)
     _log_labels(rec, name, annotation)
     rows = [f"| {lb.feature} | {lb.value} | {lb.measured:.4g} | {lb.threshold:.4g} | "
             f"{lb.margin:+.4g}{' (uncertain)' if lb.uncertain else ''} |"
