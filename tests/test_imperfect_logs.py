@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from labanrec import robot
+from labanrec.errors import InputError
 from labanrec.io.trajectory import JointTrajectory, load_trajectory, trajectory_from_arrays
 from labanrec.motion.playback import PreflightFailed, ReplayOptions, ReplayPlan, plan_replay
 from labanrec.motion.replay import replay
@@ -277,3 +278,55 @@ def test_an_arm_holding_still_is_commanded_still_not_bridged(rate_hz: float) -> 
     at = np.minimum(np.round(t / 1e-3).astype(int), len(command.q_rad) - 1)
     assert np.max(np.abs(command.q_rad[at] - q)) <= DEVIATION_TOLERANCE_RAD
     assert np.max(np.abs(command.q_rad[: at[int(3.9 * rate_hz)], 0] - q[0, 0])) < 1e-4
+
+
+def test_a_clock_jump_in_the_stamps_is_spliced_not_read_on_receive_times(tmp_path: Path) -> None:
+    """Shy at 30 Hz, received in bursts (a late message holds up the ones behind it, which
+    then arrive microseconds apart), its header stamps jumping back 0.77 s once, at 40 %:
+    the one jump back had put the whole log on its receive times (9000 rad/s where a burst
+    arrived; 7 movements of 24 read Sudden at 3.8 m/s). The jump is now spliced: the times
+    are the stamps, the step across the jump one period, and import says so. A stamp jump
+    where the arm jumps too is messages logged in another order: the log times stand.
+    A message recorded twice keeps the stamps' clock, so the stages refuse the copy
+    naming the import that drops it (the log times had been taken, unsaid)."""
+    from labanrec.cli.app import main
+    from labanrec.io import mcapfile
+    from labanrec.io.trajectory import clock_jumps
+
+    source = _shipped("shy")
+    rows = np.arange(0, len(source.time_s), 33)
+    t, q = source.time_s[rows], source.q_rad[rows]
+    rng = np.random.default_rng(2)
+    late = rng.exponential(0.004, len(t))
+    late[rng.random(len(t)) < 0.05] += 0.03  # held up
+    received = np.maximum.accumulate(t + late) + 1e-6 * np.arange(len(t))  # FIFO
+    k = int(0.4 * len(t))
+    stamps = t.copy()
+    stamps[k:] -= 0.77
+    path = write_log(tmp_path / "jumped.mcap", stamps, q, received)
+    loaded = load_trajectory(path)
+    period = float(np.median(np.diff(t)))
+    expected = np.r_[t[:k], t[k:] - (t[k] - t[k - 1]) + period] - t[0]
+    np.testing.assert_allclose(loaded.time_s, expected, atol=1e-6)
+    np.testing.assert_array_equal(loaded.q_rad, q)
+    out = tmp_path / "imported.mcap"
+    assert main(["import", str(path), "-o", str(out)]) == 0
+    record = mcapfile.read_metadata(out)["labanrec.import"]
+    assert record["time_source"] == "header.stamp"
+    assert record["clock_jumps_s"] == [pytest.approx(expected[k], abs=1e-6)]
+    assert "velocity" in record["derived"]  # none logged here; not 'not the positions' own'
+    assert record["velocities_replaced"] is None
+    # The same jump with the arm jumping there too (a block of messages logged out of
+    # order): no splice.
+    jumped = q.copy()
+    jumped[k:] += 0.3
+    as_jump = (np.round(stamps * 1e9).astype(np.int64), np.round(received * 1e9).astype(np.int64))
+    assert clock_jumps(*as_jump, q) is not None and len(clock_jumps(*as_jump, q)) == 1  # type: ignore[arg-type]
+    assert clock_jumps(*as_jump, jumped) is None
+    # A message recorded twice: the stages refuse it, naming labanrec import.
+    twice = np.r_[np.arange(len(t)), [200]]
+    twice.sort()
+    copied = write_log(tmp_path / "twice.mcap", t[twice], q[twice],
+                       received[twice] + 1e-4 * (np.diff(np.r_[-1, twice]) == 0))  # fmt: skip
+    with pytest.raises(InputError, match="a message recorded twice: labanrec import drops"):
+        load_trajectory(copied)

@@ -186,6 +186,9 @@ def test_equal_log_times_keep_file_order(tmp_path: Path) -> None:
         assert np.array_equal(times, np.array(swapped)[order])
         stamps = np.array([m.log_time for m in messages])[order]
         assert np.array_equal(batch.stamps_ns, stamps)  # header stamps = original log times
+        # The header stamps jump back once (the rotation), the arm's positions with them:
+        # messages logged in another order, not a clock's jump, so the log times, which
+        # repeat, are taken and refused.
         with pytest.raises(LabanrecError, match="repeats"):
             load_trajectory(path)
 

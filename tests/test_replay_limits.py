@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from labanrec import robot
-from labanrec.errors import CheckFailed
+from labanrec.errors import InputError
 from labanrec.io.trajectory import load_trajectory
 from labanrec.motion import playback
 from labanrec.motion.playback import (
@@ -190,10 +190,10 @@ def test_the_simulation_begun_while_the_plan_is_checked_changes_nothing(
 def test_a_refusal_after_the_simulation_began_stops_it_and_writes_nothing(
     tmp_path: Path,
 ) -> None:
-    """The contact check comes after the simulation ahead has begun: a move to start into
-    the floor is refused (CheckFailed), the simulation is stopped and no log is left."""
+    """The contact check comes after the simulation ahead has begun: a start pose in the
+    floor is refused (as the input it is), the simulation is stopped and no log is left."""
     low = (0.0, 1.7, 0.0, -1.2, 0.0, 1.0, 0.8)  # the forearm in the floor
-    with pytest.raises(CheckFailed, match="collide"):
+    with pytest.raises(InputError, match="--from-pose puts the arm in contact"):
         replay(RECORDINGS / "sad.mcap", tmp_path / "x.mcap", ReplayOptions(from_pose_rad=low))
     assert not [t for t in threading.enumerate() if t.name == "labanrec-native-loop"]
     assert not list(tmp_path.iterdir())

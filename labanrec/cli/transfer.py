@@ -95,6 +95,11 @@ def import_command(
             if record.get(key)
         ]  # fmt: skip
         notes = [f"dropped: {', '.join(dropped)}"] if dropped else []
+        if jumps := record.get("clock_jumps_s"):
+            at = ", ".join(f"{t:.2f}" for t in jumps)
+            notes.append(f"the header stamps' clock jumped {len(jumps)} time"
+                         f"{'s' if len(jumps) > 1 else ''} (at {at} s), spliced by the log "
+                         "time")  # fmt: skip
         if record.get("velocities_replaced"):
             notes.append(f"the source's velocities not taken: {record['velocities_replaced']}")
         if record.get("fingers_held"):

@@ -287,7 +287,7 @@ def _check_joints(
     # where messages were swapped, else the log times): gaps are judged on them (a
     # recorder that receives in bursts makes gaps of log time the samples do not have),
     # and where they repeat or go back, every stage refuses the file.
-    _, read, clock = message_times_ns(batch.stamps_ns, times)
+    _, read, clock = message_times_ns(batch.stamps_ns, times, batch.position)
     steps = np.diff(read)
     if len(steps) and np.median(steps) > 0:
         gaps = int(np.sum(steps > GAP_FACTOR * np.median(steps)))

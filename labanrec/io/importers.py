@@ -60,6 +60,7 @@ from labanrec.io.trajectory import (
     GAP_FACTOR,
     MIN_RATE_HZ,
     arm_columns,
+    clock_jumps,
     default_arm,
     held_at,
     held_joint_columns,
@@ -179,6 +180,9 @@ class Episode:
             held at their default, as for a source without them), else None.
         velocities_replaced: Why the source's velocities were not taken (they are derived
             from the positions, as for a source without them), else None.
+        clock_jumps_s: Where the header stamps' clock jumped (back, or on while the log
+            time did not) and was spliced (:func:`~labanrec.io.trajectory.clock_jumps`),
+            times from the start.
         dropped_non_finite: Samples of the source dropped because their time or an arm
             joint's position was not finite (NaN, inf).
         dropped_duplicates: Messages dropped as copies of the one before (the same time
@@ -200,6 +204,7 @@ class Episode:
     finger_from: str | None = None
     fingers_held: str | None = None
     velocities_replaced: str | None = None
+    clock_jumps_s: tuple[float, ...] = ()
     dropped_non_finite: int = 0
     dropped_duplicates: int = 0
     reordered: int = 0
@@ -743,13 +748,15 @@ def _joint_episode(
         batch = batch.rows(kept)
         log_ns = log_ns[kept]
     # messages that arrived out of their sampling order put back in it, as the stages do
-    order, t_ns, source = message_times_ns(batch.stamps_ns, log_ns)
+    order, t_ns, source = message_times_ns(batch.stamps_ns, log_ns, batch.position)
     reordered = 0
     if order is not None:
         reordered = int(np.sum(order != np.arange(len(order))))
         batch = batch.rows(order)
         log_ns = log_ns[order]
         numbers = numbers[order]
+    jumps = (clock_jumps(batch.stamps_ns, log_ns, batch.position)
+             if source == "header.stamp" else None)  # fmt: skip
     t0 = int(t_ns[0]) if len(t_ns) else 0
     velocity = batch.velocity[:, arm] if batch.velocity.shape[1] else None
     finger = batch.position[:, fingers] if fingers else None
@@ -765,7 +772,9 @@ def _joint_episode(
         finger_from=finger_from, numbers=numbers,
     )  # fmt: skip
     dropped = episode.dropped_duplicates + int(copies.sum())
-    return replace(episode, reordered=reordered, dropped_duplicates=dropped)
+    spliced = () if jumps is None else tuple(float((t_ns[k + 1] - t0) / 1e9) for k in jumps)
+    return replace(episode, reordered=reordered, dropped_duplicates=dropped,
+                   clock_jumps_s=spliced)  # fmt: skip
 
 
 def _copies(stamps_ns: npt.NDArray[np.int64], position: FloatArray) -> npt.NDArray[np.bool_]:
@@ -1617,6 +1626,7 @@ def import_metadata(source: ImportedSource, episode: Episode, sha256: str,
         "fingers_read_from": episode.finger_from,
         "fingers_held": episode.fingers_held,
         "velocities_replaced": episode.velocities_replaced,
+        "clock_jumps_s": list(episode.clock_jumps_s),
         "source_joint_names": list(episode.source_joint_names),
         "joint_names": list(episode.arm.message_joint_names),
         "time_source": episode.time_source,

@@ -130,7 +130,7 @@ def recording_info(
             log_ns, batch = mcapfile.read_joint_states(path, topic)
             batches = [batch]
             if len(batch) > 1:
-                _, times_ns, clock = message_times_ns(batch.stamps_ns, log_ns)
+                _, times_ns, clock = message_times_ns(batch.stamps_ns, log_ns, batch.position)
                 timed = (float(times_ns[-1] - times_ns[0]) / 1e9, clock)
         except JointLayoutChanged:  # publishers sharing the topic: each kind's joints
             groups = read_joint_state_groups(path, topic, summary=found)

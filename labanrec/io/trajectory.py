@@ -471,48 +471,128 @@ REORDER_PERIODS = 4.0
 reordered in transport (:func:`stamp_order`); further, the stamps' clock jumped."""
 
 
+JUMP_PERIODS = 10.0
+"""A header-stamp step this many median periods long (or one going back) where the log
+time moved on by under :data:`HOLE_PERIODS` is a jump of the sensor's clock, not a
+pause (:func:`clock_jumps`)."""
+HOLE_PERIODS = 3.0
+"""A log-time step this long is a hole in what was received (no jump of the stamps)."""
+MAX_JUMPS = 5
+"""More clock jumps than this (or than a thousandth of the steps) are not jumps but a
+clock labanrec does not follow: the log times are taken."""
+JUMP_MOTION_FACTOR = 2.0
+"""Across a clock jump the positions move by at most this times their 99.9th percentile
+step (the motion goes on; a block of messages logged in another order jumps)."""
+REPEAT_SHARE = 0.01
+"""Repeated stamps (copies of a message recorded twice) up to this share of the steps
+keep the stamps' clock, so that the stages refuse the copies naming ``labanrec import``,
+which drops them; more are unset stamps (the log times are taken)."""
+
+
 def stamp_order(stamps_ns: npt.NDArray[np.int64]) -> npt.NDArray[np.intp] | None:
     """The order of a JointState stream's messages by their ``header.stamp``, where they
     were recorded out of it in places (two messages that arrived swapped: each stamp a few
     periods at most from where it was recorded), or None (in order, or not a reordering:
-    unset or repeated stamps, a clock that jumped back; :func:`sample_times_ns` then takes
-    the log times)."""
+    unset stamps, a clock that jumped back; :func:`sample_times_ns` then splices the jumps
+    or takes the log times)."""
     if len(stamps_ns) < 3 or np.any(stamps_ns < 0) or np.all(np.diff(stamps_ns) > 0):
         return None
     order = np.argsort(stamps_ns, kind="stable")
     ordered = stamps_ns[order]
     steps = np.diff(ordered)
-    if np.any(steps <= 0):
+    # A few repeated stamps (copies) are ordered too, for the stages to refuse them as
+    # copies (:func:`sample_times_ns`); more are unset stamps.
+    if np.count_nonzero(steps == 0) > REPEAT_SHARE * len(steps) or not np.any(steps > 0):
         return None
-    period = float(np.median(steps))
+    period = float(np.median(steps[steps > 0]))
     if np.max(np.abs(ordered - stamps_ns)) > REORDER_PERIODS * period:
         return None
     return order
 
 
+def clock_jumps(stamps_ns: npt.NDArray[np.int64], log_ns: npt.NDArray[np.int64],
+                positions: FloatArray | None = None) -> npt.NDArray[np.intp] | None:  # fmt: skip
+    """The steps (indices into the steps) where a JointState stream's header stamps jump
+    (back, or on by over :data:`JUMP_PERIODS` periods) while its log time moved on by a
+    period or so and its ``positions`` (N, joints) by no more than their steps elsewhere:
+    a sensor clock set anew (NTP, a restart), or None when the stamps are not a clock
+    with a few such jumps (more than :data:`MAX_JUMPS`, other steps that go back, or the
+    motion jumping there too: messages recorded in another order, not a clock's jump;
+    without ``positions``, None)."""
+    if positions is None or len(positions) != len(stamps_ns):
+        return None
+    steps = np.diff(stamps_ns)
+    forward = steps[steps > 0]
+    if len(forward) < max(2, len(steps) // 2):
+        return None
+    period = float(np.median(forward))
+    received = np.diff(log_ns)
+    jumps = ((steps < 0) | (steps > JUMP_PERIODS * period)) & (received < HOLE_PERIODS * period)
+    found = np.flatnonzero(jumps)
+    if len(found) > max(MAX_JUMPS, len(steps) // 1000) or np.any(steps[~jumps] <= 0):
+        return None
+    if len(found):
+        moved = np.max(np.abs(np.diff(positions, axis=0)), axis=1)
+        usual = np.percentile(moved[~jumps], 99.9) if np.any(~jumps) else 0.0
+        if np.any(moved[found] > JUMP_MOTION_FACTOR * usual + 1e-9):
+            return None
+    return found
+
+
 def sample_times_ns(
-    stamps_ns: npt.NDArray[np.int64], log_ns: npt.NDArray[np.int64]
+    stamps_ns: npt.NDArray[np.int64],
+    log_ns: npt.NDArray[np.int64],
+    positions: FloatArray | None = None,
 ) -> tuple[npt.NDArray[np.int64], str]:
-    """A JointState stream's times: its ``header.stamp`` where the stamps increase (when
-    the sensor sampled; a simulation's clock may start at 0), else its log times (when the
-    recorder received: unset stamps, all 0, or a clock that jumps back), and which
-    ("header.stamp" or "log time")."""
-    if len(stamps_ns) > 1 and np.all(stamps_ns >= 0) and np.all(np.diff(stamps_ns) > 0):
-        return stamps_ns, "header.stamp"
+    """A JointState stream's times and which clock they are on ("header.stamp" or "log
+    time"):
+
+    - its ``header.stamp`` where the stamps increase (when the sensor sampled; a
+      simulation's clock may start at 0);
+    - the stamps, a few repeated (messages recorded twice): the stages then refuse the
+      copies, naming ``labanrec import``, which drops them (the log times had been taken,
+      receive times with their jitter, and the copies read as motion);
+    - the stamps with each clock jump (:func:`clock_jumps`) spliced: the step across it
+      one median period (or the whole periods the log time shows, a message lost there).
+      One jump back had put a whole log on its receive times: 9000 rad/s where a late
+      message arrived in a burst;
+    - else its log times (when the recorder received: unset stamps, all 0, a clock that
+      does not count up)."""
+    if len(stamps_ns) > 1 and np.all(stamps_ns >= 0):
+        steps = np.diff(stamps_ns)
+        if np.all(steps > 0):
+            jumps = clock_jumps(stamps_ns, log_ns, positions)
+            if jumps is None or not len(jumps):
+                return stamps_ns, "header.stamp"
+        elif np.all(steps >= 0) and np.count_nonzero(steps == 0) <= REPEAT_SHARE * len(steps):
+            return stamps_ns, "header.stamp"
+        jumps = clock_jumps(stamps_ns, log_ns, positions)
+        if jumps is not None:
+            period = int(np.median(steps[steps > 0]))
+            spliced = steps.copy()
+            received = np.diff(log_ns)[jumps]
+            # Whole periods: a message or two lost there shows in the log time.
+            spliced[jumps] = np.maximum(np.round(received / period), 1).astype(np.int64) * period
+            times = stamps_ns[0] + np.concatenate([[0], np.cumsum(spliced)])
+            return times.astype(np.int64), "header.stamp"
     return log_ns, "log time"
 
 
 def message_times_ns(
-    stamps_ns: npt.NDArray[np.int64], log_ns: npt.NDArray[np.int64]
+    stamps_ns: npt.NDArray[np.int64],
+    log_ns: npt.NDArray[np.int64],
+    positions: FloatArray | None = None,
 ) -> tuple[npt.NDArray[np.intp] | None, npt.NDArray[np.int64], str]:
     """How a JointState stream in log-time order is timed, the one rule of the stages,
     ``labanrec import`` and ``doctor``: the order that puts messages recorded out of their
     stamps' order back in it (:func:`stamp_order`; None: they stay), and each message's
-    time in that order with its clock (:func:`sample_times_ns`)."""
+    time in that order with its clock (:func:`sample_times_ns`; ``positions``, the
+    messages' (N, joints), tell a clock's jump from messages logged in another order)."""
     order = stamp_order(stamps_ns)
     if order is not None:
         stamps_ns, log_ns = stamps_ns[order], log_ns[order]
-    times_ns, clock = sample_times_ns(stamps_ns, log_ns)
+        positions = None if positions is None else positions[order]
+    times_ns, clock = sample_times_ns(stamps_ns, log_ns, positions)
     return order, times_ns, clock
 
 
@@ -831,7 +911,7 @@ def load_trajectory(
     t0 = int(log_ns[0])
     # The sensor's time where it increases (the recorder's log time adds its own jitter),
     # messages that arrived out of their sampling order put back in it.
-    order, t_ns, clock = message_times_ns(header_ns, log_ns)
+    order, t_ns, clock = message_times_ns(header_ns, log_ns, q)
     if order is not None:
         q, finger = q[order], finger[order]
     if finger.shape[1] == 0 and shared is not None and shared.held is not None:
