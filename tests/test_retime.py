@@ -413,3 +413,25 @@ def test_a_time_request_that_loses_the_flow_is_noted(tmp_path: Path) -> None:
     ran = run("retime", str(RECORDINGS / "shy.mcap"), "--time", "sudden", "-o",
               str(tmp_path / "shy.sudden.mcap"))  # fmt: skip
     assert ran.returncode == 0 and "note:" not in ran.stdout, ran.stdout
+
+
+def test_a_longer_duration_of_a_jerky_log_is_met(tmp_path: Path) -> None:
+    """Shy at 30 Hz on a recorder's receive times (late messages held up, then arriving in
+    bursts: the recorded path speed jumps): --duration 36, 48, 60 had been refused as
+    'cannot last 60.000 s; the shortest feasible duration is 4.177 s', while 40 and 44
+    passed. A movement slowed into the limits came out longer than its share, by 27 ms
+    over 60 s; the rests now take that up, and each duration is met."""
+    from tests.imperfect_logs import write_log
+
+    source = load_trajectory(RECORDINGS / "shy.mcap")
+    rows = np.arange(0, len(source.time_s), 33)
+    t, q = source.time_s[rows], source.q_rad[rows]
+    rng = np.random.default_rng(1)
+    late = rng.exponential(0.004, len(t))
+    late[rng.random(len(t)) < 0.05] += 0.03
+    received = np.maximum.accumulate(t + late) + 1e-6 * np.arange(len(t))
+    path = write_log(tmp_path / "received.mcap", np.zeros(len(t)), q, received)  # no stamps
+    for duration in (30.0, 45.0, 60.0):
+        out = tmp_path / f"d{duration:g}.mcap"
+        retime(path, out, RetimeRequest(duration_s=duration))
+        assert read_recording(out).trajectory.duration_s == pytest.approx(duration, abs=0.01)

@@ -327,6 +327,10 @@ def looks_like_degrees(q_rad: FloatArray) -> bool:
     return bool(len(q_rad)) and float(np.max(np.abs(q_rad))) > 2 * np.pi + 0.5
 
 
+DEGREES_EXCESS_RAD = 0.1
+"""A position past its limit by less than this is not taken for degrees read as radians
+(a retimed path a hair past a limit had been told to use --degrees)."""
+
 POSITION_CHECK_ROWS = 1 << 16
 """Samples checked at a time by :func:`check_position_limits`."""
 
@@ -359,7 +363,7 @@ def check_position_limits(
     limit = float(lim.q_min_rad[j] if low else lim.q_max_rad[j])
     name = trajectory.joint_names[j] if j < len(trajectory.joint_names) else f"joint {j + 1}"
     excess = abs(float(q[i, j]) - limit)
-    if looks_like_degrees(q):
+    if looks_like_degrees(q) and excess > DEGREES_EXCESS_RAD:  # not a hair past a limit
         hint = "degrees, not radians? labanrec import --degrees converts them"
     elif excess <= MEASURED_SLACK_RAD:  # only what is planned is checked without slack
         hint = "a path bending past a limit its samples touch: nothing is planned past a limit"

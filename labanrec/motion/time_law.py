@@ -346,6 +346,27 @@ def limit_ratios(q_rad: FloatArray, dt_s: float, limits: JointLimits) -> dict[st
 # ---------------------------------------------------------------- the source path
 
 
+MIN_KNOT_SPACING_S = 0.5e-3
+"""Knots of the source spline closer than this are one: samples a recorder stamped with
+its receive time in a burst (microseconds apart, positions a period apart) had made the
+spline swing past the position limits between them."""
+
+
+def _spaced(t: FloatArray, idx: npt.NDArray[np.intp], kept: set[int]) -> npt.NDArray[np.intp]:
+    """``idx`` (sorted sample indices) without a knot closer than
+    :data:`MIN_KNOT_SPACING_S` to the one before, the ``kept`` ones (boundaries, ends)
+    staying where such a pair holds one."""
+    if len(idx) < 2 or np.min(np.diff(t[idx])) >= MIN_KNOT_SPACING_S:
+        return idx
+    out = [int(idx[0])]
+    for i in map(int, idx[1:]):
+        if t[i] - t[out[-1]] >= MIN_KNOT_SPACING_S:
+            out.append(i)
+        elif i in kept and out[-1] not in kept and len(out) > 1:
+            out[-1] = i  # the boundary, not the knot beside it
+    return np.array(out)
+
+
 class _SourcePath:
     """Cubic spline q(tau) through the recorded samples (100 Hz knots + boundaries)."""
 
@@ -355,8 +376,8 @@ class _SourcePath:
         t = trajectory.time_s
         step = max(int(round(trajectory.mean_rate_hz / KNOT_RATE_HZ)), 1)
         keep = set(range(0, len(t), step)) | {len(t) - 1}
-        keep |= {int(np.argmin(np.abs(t - b))) for b in boundaries_s}
-        idx = np.array(sorted(keep))
+        bounds = {int(np.argmin(np.abs(t - b))) for b in boundaries_s}
+        idx = _spaced(t, np.array(sorted(keep | bounds)), bounds | {0, len(t) - 1})
         self.knots_s = t[idx]
         self.spline = CubicSpline(self.knots_s, trajectory.q_rad[idx], axis=0)
         self.d1 = self.spline.derivative(1)
@@ -1380,6 +1401,27 @@ def _largest_speed(trajectory: JointTrajectory, request: RetimeRequest, estimate
     return low, high
 
 
+def _rests_taking_up(planned: list[Segment], done: Sequence[Segment], asked_s: float
+                     ) -> list[Segment] | None:  # fmt: skip
+    """``planned`` with its changed rests shortened (each by its share of what it has above
+    its shortest) by what the built ``done`` lasts beyond ``asked_s``, or None when it
+    lasts no longer (to a control period) or the rests cannot take it up."""
+    over = sum(s.duration_s for s in done if s.changed) - asked_s
+    if over <= 1.0 / CONTROL_RATE_HZ:
+        return None
+    fastest = {(s.kind, s.src_start_s): s.fastest_s for s in done if s.kind == "rest"}
+    room = {k: seg.duration_s - fastest.get((seg.kind, seg.src_start_s), seg.duration_s)
+            for k, seg in enumerate(planned) if seg.kind == "rest" and seg.changed}  # fmt: skip
+    total = sum(max(r, 0.0) for r in room.values())
+    if total < over:
+        return None
+    out = list(planned)
+    for k, r in room.items():
+        if r > 0:
+            out[k] = _with_duration(planned[k], planned[k].duration_s - over * r / total)
+    return out
+
+
 def _retimed(
     trajectory: JointTrajectory,
     request: RetimeRequest,
@@ -1410,6 +1452,12 @@ def _retimed(
                 what = f"movement {seg.index} {seg.label}" if seg.kind == "movement" else "a rest"
                 raise InputError(_TOO_LONG.format(what=what, seconds=seg.duration_s))
         result = _build(src, segments, finger, progress)
+        if request.duration_s is not None and (
+            retaken := _rests_taking_up(segments, result.segments, request.duration_s)
+        ):
+            # Movements that came out slower than their share (slowed into the limits):
+            # their rests take the difference up, and the duration is met.
+            result = _build(src, retaken, finger, progress)
     except InputError as exc:  # a path no timing keeps inside the limits: name the file
         if exc.path is not None:
             raise
@@ -1468,6 +1516,25 @@ def _retimed(
                             f"is feasible (it asks {asks:.3f} s of them, met within "
                             f"{DURATION_TOLERANCE - 1:.0%}), {refused:.3f} is not")  # fmt: skip
             hint += said
+        if request.duration_s is not None and asked >= shortest:
+            # Longer than the shortest, and still not met: the time law of some movement
+            # came out slower than its share (slowed into the limits where the recorded
+            # path speeds up and down abruptly), with no rest left to take it up. It had
+            # said it "cannot last" a duration longer than the shortest it named.
+            slowest = max((s for s in result.segments if s.changed and s.kind == "movement"),
+                          key=lambda s: s.duration_s, default=None)  # fmt: skip
+            where = "" if slowest is None else (
+                f" (movement {slowest.index} takes {slowest.duration_s:.3f} s)")  # fmt: skip
+            raise InfeasibleRequest(
+                f"infeasible: --duration {asked:.3f} s came out at {done:.3f} s{where}: its "
+                "movements, kept to their recorded speed profiles, cannot share it out "
+                f"within the limits (margin {LIMIT_MARGIN}); the shortest feasible duration "
+                f"is {shortest:.3f} s{hint}; --speed keeps the rests and times each "
+                "movement on its own",
+                shortest,
+                path=trajectory.source,
+                largest_speed=largest,
+            )
         raise InfeasibleRequest(
             f"infeasible: within the limits (margin {LIMIT_MARGIN}) the retimed part cannot "
             f"last {asked:.3f} s; the shortest feasible duration is {shortest:.3f} s{hint}",
