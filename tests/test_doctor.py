@@ -155,7 +155,7 @@ INJECTED = {
     _wrong_schema: "differs from schemas/ros2msg",
     _time_backwards: "goes backwards",
     _out_of_limits: "joint 1 leaves its limits",
-    _gap: "gaps longer than",
+    _gap: "longer than 5 median steps",
     _bad_metadata: "metadata labanrec.session",
     _not_json_metadata: "is not JSON",
     _wrong_magic: "wrong magic",
@@ -223,5 +223,20 @@ def test_gaps_are_judged_on_the_stages_clock(tmp_path: Path) -> None:
     assert doctor(even).clean, doctor(even).problems
     stamps_s[1000:] += 0.05
     gap = write_log(tmp_path / "gap.mcap", stamps_s, q)
-    assert any("1 gaps longer than 5 median steps (by header.stamp)" in p
-               for p in doctor(gap).problems)  # fmt: skip
+    # Where and how long (it had been a count only).
+    assert any("1 gap longer than 5 median steps (by header.stamp): at 1.00 s for 0.051 s" in p
+               for p in doctor(gap).problems), doctor(gap).problems  # fmt: skip
+
+
+def test_another_tools_metadata_is_not_judged(tmp_path: Path) -> None:
+    """rosbag2's MCAP storage writes its record ``rosbag2`` with ``serialized_metadata`` in
+    YAML: doctor had called every ``ros2 bag record`` file damaged for it."""
+    from labanrec.io.mcapfile import RecordingWriter, copy_records
+
+    path = tmp_path / "bag.mcap"
+    with RecordingWriter(path) as writer:
+        copy_records(RECORDINGS / "angry.mcap", writer)
+        writer.add_raw_metadata(
+            "rosbag2", {"serialized_metadata": "rosbag2_bagfile_information:\n  version: 8\n"}
+        )
+    assert doctor(path).clean, doctor(path).problems

@@ -43,6 +43,8 @@ from labanrec.robot.arm import Arm
 from labanrec.robot.arms import arm_for_description
 
 GAP_FACTOR = 5.0
+GAPS_NAMED = 3
+"""The longest gaps a report names (where and how long)."""
 
 
 @dataclass
@@ -290,10 +292,16 @@ def _check_joints(
     _, read, clock = message_times_ns(batch.stamps_ns, times, batch.position)
     steps = np.diff(read)
     if len(steps) and np.median(steps) > 0:
-        gaps = int(np.sum(steps > GAP_FACTOR * np.median(steps)))
-        if gaps:
+        at = np.flatnonzero(steps > GAP_FACTOR * np.median(steps))
+        if len(at):
+            # Where and how long, the longest first (up to three named).
+            longest = at[np.argsort(-steps[at], kind="stable")][:GAPS_NAMED]
+            named = ", ".join(f"{(read[k] - read[0]) / 1e9:.2f} s for {steps[k] / 1e9:.3f} s"
+                              for k in longest)  # fmt: skip
             report.problems.append(
-                f"{topic}: {gaps} gaps longer than {GAP_FACTOR:.0f} median steps (by {clock})"
+                f"{topic}: {len(at)} gap{'s' if len(at) > 1 else ''} longer than "
+                f"{GAP_FACTOR:.0f} median steps (by {clock}): at {named}"
+                + (", ..." if len(at) > GAPS_NAMED else "")
             )
     back = int(np.sum(np.diff(read) <= 0))
     if back:
@@ -338,6 +346,8 @@ def _check_joints(
 def _check_metadata(report: DoctorReport, metadata: dict[str, dict[str, str]]) -> None:
 
     for name, values in metadata.items():
+        if not name.startswith("labanrec."):
+            continue  # another tool's (rosbag2's serialized_metadata is YAML): not ours to judge
         decoded: dict[str, Any] = {}
         for key, text in values.items():
             try:
