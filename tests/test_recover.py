@@ -99,7 +99,7 @@ def test_recover_a_corrupt_chunk_skips_it_and_goes_on(tmp_path: Path) -> None:
     joints = next(c for c in report.channels.values() if c.topic == "/joint_states")
     assert joints.lost is not None and joints.lost > 0
     problems = doctor(tmp_path / "saved.mcap").problems
-    assert any("/joint_states" in p and "gaps" in p for p in problems), problems
+    assert any("/joint_states: 1 gap longer than" in p for p in problems), problems
     assert main(["recover", str(damaged), "-o", str(tmp_path / "cli.mcap")]) == 1
     assert main(["recover", str(damaged), "-o", str(tmp_path / "cli.mcap")]) == 2  # no --force
 
