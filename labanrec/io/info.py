@@ -10,7 +10,7 @@ import numpy as np
 from labanrec.errors import JointLayoutChanged, RecordingFormatError
 from labanrec.io import mcapfile
 from labanrec.io.channel_reader import read_joint_state_groups
-from labanrec.io.recording import joint_topic, resolve_arm, robot_description_of
+from labanrec.io.recording import joint_topic, recorded_robot, resolve_arm, robot_description_of
 from labanrec.io.trajectory import infer_arm, merge_same_joints, message_times_ns
 from labanrec.robot.arm import Arm
 
@@ -119,10 +119,9 @@ def recording_info(
     topic = joint_topic(path, topic, types, arm=arm, summary=found)
     # The arm as recorded (its session's frame and limits); the data section's CRC is
     # checked below, once the joints' chunks have been checked (their CRCs name a chunk).
-    session = mcapfile.read_metadata(path, verify=False).get("labanrec.session")
-    recorded = session.get("robot") if isinstance(session, dict) else None
+    recorded = recorded_robot(mcapfile.read_metadata(path, verify=False))
     arm = resolve_arm(path, robot_description_of(path, types), arm, topic=topic, channels=types,
-                      recorded=recorded if isinstance(recorded, dict) else None)  # fmt: skip
+                      recorded=recorded)  # fmt: skip
     batches = []
     timed: tuple[float | None, str] = (None, "")
     if any(c.topic == topic for c in channels):

@@ -324,15 +324,17 @@ def arm_of_file(
     channels = _channels_in(found)
     topic = joint_topic(path, topic, channels, arm=arm, summary=found)
     description = robot_description_of(path, channels, summary=found)
-    recorded = None if arm is not None or description is None else _recorded_robot(path)
+    recorded = (None if arm is not None or description is None
+                else recorded_robot(mcapfile.read_metadata(path)))  # fmt: skip
     resolved = resolve_arm(path, description, arm, topic=topic, channels=channels,
                            recorded=recorded)  # fmt: skip
     return resolved or _arm_by_names(path, topic, channels) or default_arm()
 
 
-def _recorded_robot(path: Path) -> Mapping[str, Any] | None:
-    """The ``robot`` of a file's ``labanrec.session`` record, or None."""
-    session = mcapfile.read_metadata(path).get(SESSION_METADATA)
+def recorded_robot(metadata: Mapping[str, Mapping[str, object]]) -> Mapping[str, Any] | None:
+    """The ``robot`` of a file's ``labanrec.session`` record (the arm it was recorded on:
+    its end-effector frame, limits and home pose), or None."""
+    session = metadata.get(SESSION_METADATA)
     robot = None if not isinstance(session, Mapping) else session.get("robot")
     return robot if isinstance(robot, Mapping) else None
 
@@ -362,10 +364,8 @@ def read_recording(
     # The data section's CRC is checked once the joints' chunks are (their CRCs name the
     # chunk): below, before anything read is returned.
     metadata = mcapfile.read_metadata(path, verify=False)
-    session = metadata.get(SESSION_METADATA)
-    recorded = session.get("robot") if isinstance(session, Mapping) else None
     chosen = resolve_arm(path, description, arm, topic=topic, channels=channels,
-                         recorded=recorded if isinstance(recorded, Mapping) else None)  # fmt: skip
+                         recorded=recorded_robot(metadata))  # fmt: skip
     held = _held_topic(topic, channels, chosen, names_of)
     try:
         trajectory = load_trajectory(path, topic=topic, joints=joints, arm=chosen,
