@@ -564,21 +564,20 @@ def sample_times_ns(
       does not count up)."""
     if len(stamps_ns) > 1 and np.all(stamps_ns >= 0):
         steps = np.diff(stamps_ns)
-        if np.all(steps > 0):
-            jumps = clock_jumps(stamps_ns, log_ns, positions)
-            if jumps is None or not len(jumps):
-                return stamps_ns, "header.stamp"
-        elif np.all(steps >= 0) and np.count_nonzero(steps == 0) <= REPEAT_SHARE * len(steps):
+        increasing = bool(np.all(steps > 0))
+        repeats = np.count_nonzero(steps == 0)
+        if not increasing and np.all(steps >= 0) and repeats <= REPEAT_SHARE * len(steps):
             return stamps_ns, "header.stamp"
         jumps = clock_jumps(stamps_ns, log_ns, positions)
-        if jumps is not None:
-            period = int(np.median(steps[steps > 0]))
-            spliced = steps.copy()
-            received = np.diff(log_ns)[jumps]
-            # Whole periods: a message or two lost there shows in the log time.
-            spliced[jumps] = np.maximum(np.round(received / period), 1).astype(np.int64) * period
-            times = stamps_ns[0] + np.concatenate([[0], np.cumsum(spliced)])
-            return times.astype(np.int64), "header.stamp"
+        if jumps is None or not len(jumps):
+            return (stamps_ns, "header.stamp") if increasing else (log_ns, "log time")
+        period = int(np.median(steps[steps > 0]))
+        spliced = steps.copy()
+        received = np.diff(log_ns)[jumps]
+        # Whole periods: a message or two lost there shows in the log time.
+        spliced[jumps] = np.maximum(np.round(received / period), 1).astype(np.int64) * period
+        times = stamps_ns[0] + np.concatenate([[0], np.cumsum(spliced)])
+        return times.astype(np.int64), "header.stamp"
     return log_ns, "log time"
 
 
