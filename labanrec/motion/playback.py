@@ -333,6 +333,20 @@ class OffTheLog(CheckFailed):
         )
 
 
+def _check_candidate(trajectory: JointTrajectory, options: ReplayOptions, *, torque: bool
+                     ) -> None:  # fmt: skip
+    """Check a fix's candidate as the refusal it answers needs: the playback's limits, or
+    (``torque``) the whole plan with its torques; no fix of its own is searched.
+
+    Raises:
+        PreflightFailed / OffTheLog / TooLongToReplay / InputError: it does not pass.
+    """
+    if torque:
+        plan_replay(trajectory, options, suggest=False)
+    else:
+        playback_command(trajectory, options, suggest=False)
+
+
 def _retime_fix(trajectory: JointTrajectory, *, torque: bool = False,
                 options: ReplayOptions | None = None) -> str:  # fmt: skip
     """The retiming that makes a log too fast to follow replay, checked to pass: the
@@ -360,10 +374,7 @@ def _retime_fix(trajectory: JointTrajectory, *, torque: bool = False,
                        finger_m=retimed.finger_m, gaps_s=())  # fmt: skip
         # The slowed file replayed whole, with the options that do not cut the log.
         kept = replace(options or ReplayOptions(), rate=1.0, start_offset_s=0.0, until_s=None)
-        if torque:
-            plan_replay(slow, kept, suggest=False)
-        else:
-            playback_command(slow, kept, suggest=False)
+        _check_candidate(slow, kept, torque=torque)
     except (InputError, CheckFailed):
         return unknown
     return (
@@ -572,10 +583,7 @@ def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: Play
         if slower is None:
             return False
         try:
-            if torque:
-                plan_replay(trajectory, slower, suggest=False)
-            else:
-                playback_command(trajectory, slower, suggest=False)
+            _check_candidate(trajectory, slower, torque=torque)
         except (PreflightFailed, OffTheLog, TooLongToReplay):  # the memory may have shrunk
             return False
         return True
