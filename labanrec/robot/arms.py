@@ -51,7 +51,7 @@ import json
 import math
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -214,30 +214,30 @@ def _chain(root: ET.Element, ee_frame: str | None, where: str) -> tuple[list[ET.
             ee_frame = guesses[0]
         else:  # the deepest link, the last of them in the file, not of a gripper
 
-            def depth(link: str) -> int:
+            def upwards(link: str) -> Iterator[tuple[str, ET.Element]]:
+                """Each link from ``link`` to the root with the joint that leads to it."""
                 n = 0
                 while link in by_child and n <= len(joints):
-                    parent = by_child[link].find("parent")
+                    joint = by_child[link]
+                    yield link, joint
+                    parent = joint.find("parent")
                     link = "" if parent is None else parent.get("link", "")
                     n += 1
-                return n
+
+            def depth(link: str) -> int:
+                return sum(1 for _ in upwards(link))
 
             def of_the_arm(link: str) -> bool:
                 """No gripper joint on the way to it: a prismatic or mimic joint, or one or
                 a link named as a gripper's (a finger's revolute joint, a jaw)."""
-                n = 0
-                while link in by_child and n <= len(joints):
-                    joint = by_child[link]
-                    if _GRIPPER.search(link) or (
+                return not any(
+                    _GRIPPER.search(name) or (
                         joint.get("type") != "fixed"
                         and (joint.get("type") == "prismatic" or joint.find("mimic") is not None
                              or _GRIPPER.search(joint.get("name", "")))
-                    ):  # fmt: skip
-                        return False
-                    parent = joint.find("parent")
-                    link = "" if parent is None else parent.get("link", "")
-                    n += 1
-                return True
+                    )
+                    for name, joint in upwards(link)
+                )  # fmt: skip
 
             candidates = [link for link in links if of_the_arm(link)] or links
             ee_frame = max(reversed(candidates), key=depth) if candidates else ""
