@@ -343,6 +343,9 @@ def test_a_move_too_fast_for_the_torques_names_a_slower_start_speed_that_passes(
     window = ["--start-offset", "1", "--until", "5", "--loop", "2", "--return-home"]
     refused = run("replay", str(angry), "--rate", "2.5", *window, "--dry-run")
     assert refused.returncode == 1
+    # The bound is named as the share of the limit it is ("beyond its limit 13.5" had been
+    # said of joint 1's 15 rad/s^2).
+    assert ", 0.9 of its limit " in refused.stderr and "beyond its limit" not in refused.stderr
     fix = refused.stderr.strip().split("fix: ")[1]
     assert fix.startswith(f"labanrec replay {angry} --rate ") and fix.endswith(
         f"{' '.join(window)} (checked to pass)"), fix  # fmt: skip

@@ -86,10 +86,19 @@ class Violation:
     time_s: float
     value: float
     limit: float
+    share: float = 1.0
+    """The share of the arm's limit that ``limit`` is (the preflight holds the command
+    within 0.9 or 0.95 of the limits)."""
 
     def __str__(self) -> str:
+        bound = (
+            f"its limit {self.limit:.4g}"
+            if self.share >= 1.0
+            # "beyond its limit 9" had been said of a limit of 10 held to 0.9 of it
+            else f"{self.limit:.4g}, {self.share:g} of its limit {self.limit / self.share:.4g}"
+        )
         return (
-            f"{self.joint}: {self.quantity} {self.value:+.4g} beyond its limit {self.limit:.4g} "
+            f"{self.joint}: {self.quantity} {self.value:+.4g} beyond {bound} "
             f"at t = {self.time_s:.3f} s"
         )
 
@@ -225,7 +234,8 @@ def limit_report(
             i = int(np.flatnonzero(bad[:, k])[0])
             value = float(values[i, k])
             bound = float(hi[k] if value > hi[k] else lo[k])
-            out.append(Violation(names[k], quantity, time0_s + (i + offset) * DT_S, value, bound))
+            out.append(Violation(names[k], quantity, time0_s + (i + offset) * DT_S, value, bound,
+                                 share if quantity in limit else 1.0))  # fmt: skip
     return out, shares
 
 
@@ -635,7 +645,7 @@ def preflight(
     for k in map(int, np.flatnonzero(np.any(bad, axis=0))):
         i = int(np.flatnonzero(bad[:, k])[0])
         out.append(Violation(names[k], "torque", i * DT_S, float(torque[i, k]),
-                             float(TORQUE_SHARE * lim.tau_max_nm[k])))  # fmt: skip
+                             float(TORQUE_SHARE * lim.tau_max_nm[k]), TORQUE_SHARE))  # fmt: skip
     if not out:
         out = _stop_probe_violations(stream, names, arm)
     torque_share = _largest_share(torque, lim.tau_max_nm)
