@@ -10,6 +10,7 @@ import numpy as np
 from labanrec.errors import JointLayoutChanged, RecordingFormatError
 from labanrec.io import mcapfile
 from labanrec.io.channel_reader import read_joint_state_groups
+from labanrec.io.integrity import check_section_crcs
 from labanrec.io.recording import joint_topic, recorded_robot, resolve_arm, robot_description_of
 from labanrec.io.trajectory import infer_arm, merge_same_joints, message_times_ns
 from labanrec.robot.arm import Arm
@@ -119,7 +120,8 @@ def recording_info(
     topic = joint_topic(path, topic, types, arm=arm, summary=found)
     # The arm as recorded (its session's frame and limits); the data section's CRC is
     # checked below, once the joints' chunks have been checked (their CRCs name a chunk).
-    recorded = recorded_robot(mcapfile.read_metadata(path, verify=False))
+    metadata = mcapfile.read_metadata(path, verify=False)
+    recorded = recorded_robot(metadata)
     arm = resolve_arm(path, robot_description_of(path, types), arm, topic=topic, channels=types,
                       recorded=recorded)  # fmt: skip
     batches = []
@@ -157,7 +159,7 @@ def recording_info(
                         non_finite=len(column) - len(finite),
                     )
                 )
-    metadata = mcapfile.read_metadata(path)
+    check_section_crcs(path, ("data",))  # the metadata read above, checked now
     session = metadata.get("labanrec.session")
     expression = session.get("expression") if session else None
     return RecordingInfo(
