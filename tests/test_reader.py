@@ -310,12 +310,13 @@ def test_a_changed_metadata_value_is_refused_by_the_data_section_crc(
         read_recording(damaged)
     retimed = str(tmp_path / "r.mcap")
     for command in (["annotate", str(damaged), "--no-write"], ["info", str(damaged)],
-                    ["retime", str(damaged), "--time", "sustained", "-o", retimed]):  # fmt: skip
+                    ["retime", str(damaged), "--time", "sustained", "-o", retimed],
+                    ["view", str(damaged), "--save", str(tmp_path / "v.rrd")]):  # fmt: skip
         assert main(command) == 2, command
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and str(damaged) in err, err
         assert "the data section is damaged" in err, err
-    assert not (tmp_path / "r.mcap").exists()
+    assert not (tmp_path / "r.mcap").exists() and not (tmp_path / "v.rrd").exists()
     from labanrec.io.doctor import doctor
     from labanrec.io.recover import recover
 

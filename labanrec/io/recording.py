@@ -324,8 +324,11 @@ def arm_of_file(
     channels = _channels_in(found)
     topic = joint_topic(path, topic, channels, arm=arm, summary=found)
     description = robot_description_of(path, channels, summary=found)
+    # Unchecked here: this chooses the arm only, and its caller (view) reads every file
+    # through read_recording, which checks the data section's CRC (a second whole pass
+    # of each file had been made here).
     recorded = (None if arm is not None or description is None
-                else recorded_robot(mcapfile.read_metadata(path)))  # fmt: skip
+                else recorded_robot(mcapfile.read_metadata(path, verify=False)))  # fmt: skip
     resolved = resolve_arm(path, description, arm, topic=topic, channels=channels,
                            recorded=recorded)  # fmt: skip
     return resolved or _arm_by_names(path, topic, channels) or default_arm()
