@@ -60,7 +60,6 @@ from labanrec.io.trajectory import (
     GAP_FACTOR,
     MIN_RATE_HZ,
     arm_columns,
-    clock_jumps,
     default_arm,
     held_at,
     held_joint_columns,
@@ -755,7 +754,8 @@ def _joint_episode(
         batch = batch.rows(order)
         log_ns = log_ns[order]
         numbers = numbers[order]
-    jumps = (clock_jumps(batch.stamps_ns, log_ns, batch.position)
+    # Where the times are not the stamps' steps: the clock jumps message_times_ns spliced.
+    jumps = (np.flatnonzero(np.diff(t_ns) != np.diff(batch.stamps_ns))
              if source == "header.stamp" else None)  # fmt: skip
     t0 = int(t_ns[0]) if len(t_ns) else 0
     velocity = batch.velocity[:, arm] if batch.velocity.shape[1] else None
