@@ -267,14 +267,23 @@ def test_requests_longer_than_the_retimer_plans_and_logs_too_short_are_refused(
     error from Ruckig, the 5-sample log one from NumPy, and --speed 0.001 blamed 'a jump'
     in a path that has none)."""
     shy, out = RECORDINGS / "shy.mcap", tmp_path / "out.mcap"
-    for args, error in (
-        (["--duration", "1e5"], "a rest would last 8018 s, longer than the 3600 s the retimer"),
-        (["--speed", "0.001"], "movement 3 C->A would last 3890 s, longer than the 3600 s"),
+    _, batch = mcapfile.read_joint_states(shy)
+    # shy after 100 s held at its first sample: a rest longer than its movements.
+    waited = tmp_path / "waited.mcap"
+    held = 100_000_000 * np.arange(1000)  # 10 Hz, in ns
+    with mcapfile.RecordingWriter(waited) as writer:
+        writer.write_joint_states(
+            "/joint_states", np.concatenate([held, batch.stamps_ns + held[-1] + 100_000_000]),
+            batch.names, np.vstack([np.repeat(batch.position[:1], len(held), axis=0),
+                                    batch.position]))  # fmt: skip
+    for source, args, error in (
+        (shy, ["--duration", "1e5"], "movement 1 A->B would last 21265 s, longer than the 3600 s"),
+        (shy, ["--speed", "0.001"], "movement 3 C->A would last 4480 s, longer than the 3600 s"),
+        (waited, ["--duration", "1e4"], "a rest would last 8823 s"),
     ):
-        ran = run("retime", str(shy), *args, "-o", str(out))
+        ran = run("retime", str(source), *args, "-o", str(out))
         assert ran.returncode == 2 and error in ran.stderr, ran.stderr
         assert len(ran.stderr.strip().splitlines()) == 1 and not out.exists()
-    _, batch = mcapfile.read_joint_states(shy)
     short = tmp_path / "short.mcap"
     with mcapfile.RecordingWriter(short) as writer:
         writer.write_joint_states("/joint_states", batch.stamps_ns[:5], batch.names,
@@ -435,3 +444,40 @@ def test_a_longer_duration_of_a_jerky_log_is_met(tmp_path: Path) -> None:
         out = tmp_path / f"d{duration:g}.mcap"
         retime(path, out, RetimeRequest(duration_s=duration))
         assert read_recording(out).trajectory.duration_s == pytest.approx(duration, abs=0.01)
+
+
+def test_a_retime_too_slow_for_annotate_to_label_is_written_with_a_note(tmp_path: Path) -> None:
+    """At --speed 0.07 shy's movements stay under the speed annotate counts as stopped: the
+    file is written and exit 0, with a note (the note's own annotate had raised: exit 2
+    after "wrote", the file left)."""
+    out = tmp_path / "slow.mcap"
+    ran = run("retime", str(RECORDINGS / "shy.mcap"), "--speed", "0.07", "-o", str(out))
+    assert ran.returncode == 0, ran.stderr
+    assert "note: annotate cannot label it: the end effector does not move" in ran.stdout
+    assert out.exists() and ran.stderr == ""
+
+
+@pytest.mark.parametrize("name", ["shy", "happy"])
+def test_retiming_a_retimed_file_again_keeps_its_movements(name: str, tmp_path: Path) -> None:
+    """Each movement is timed from rest to rest (Movement.rest_to_rest): retimed --time
+    sudden three times, a take keeps its labels and its movements' spans. Timed between
+    annotate's ends (a centimetre in from each rest), the rests had crept through those
+    centimetres, and each retime moved each movement's start a centimetre on: shy retimed
+    twice read Sustained (0.178 m/s)."""
+    source = RECORDINGS / f"{name}.mcap"
+    durations, speeds = [], []
+    for k in range(3):
+        out = tmp_path / f"{name}{k}.mcap"
+        result = retime(source, out, RetimeRequest(time=Time.SUDDEN))
+        report = annotate(out)
+        assert report.labels["time"].value == "sudden"
+        assert not [v for v in report.violations if v.feature != "time"], report.violations
+        durations.append([s.duration_s for s in result.segments if s.kind == "movement"])
+        speeds.append(report.labels["time"].measured)
+        source = out
+    # Each retime times each movement as long as the last (to 2 %), and annotate reads
+    # about the same pace (the time law's first and last milliseconds, under the stop
+    # speed, go to the rests: the starts move by a few tens of milliseconds, converging).
+    assert np.allclose(durations[2], durations[1], rtol=0.02), durations
+    assert np.allclose(durations[1], durations[0], rtol=0.02), durations
+    assert abs(speeds[2] - speeds[0]) < 0.15 * speeds[0], speeds

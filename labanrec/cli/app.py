@@ -525,7 +525,15 @@ def _note_what_it_reads(target: Path, *, flow_asked: bool, time_asked: bool) -> 
     exit 0 unsaid)."""
     from labanrec.laban.annotate import annotate  # lazy: start-up cost
 
-    for violation in annotate(target).violations:
+    try:
+        report = annotate(target)
+    except InputError as exc:  # the file is written and right; annotate cannot label it
+        click.echo(f"  note: annotate cannot label it: {exc.message} (at this pace the end "
+                   "effector may stay under the speed annotate counts as stopped)"
+                   if "no movement" in exc.message
+                   else f"  note: annotate cannot label it: {exc.message}")  # fmt: skip
+        return
+    for violation in report.violations:
         if violation.feature == "time" and time_asked:
             click.echo(
                 f"  note: its Time reads {violation.measured_label} ({violation.measured:.3f} "

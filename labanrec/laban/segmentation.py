@@ -65,6 +65,14 @@ class Movement:
         label: E.g. "A->B" or "1".
         via: Indices of the interior waypoints (sub-movement boundaries).
         retreats: The retreats in the movement.
+        motion_start: Where the end effector leaves its rest (the first sample above the
+            stop speed; ``start`` is a centimetre on, see :data:`ARRIVAL_RADIUS_M`), or -1
+            for ``start``.
+        motion_end: Where it comes to rest (the last sample above the stop speed), or -1
+            for ``end``. The retimer times a movement from rest to rest, so from
+            ``motion_start`` to ``motion_end``: timed from ``start``, a retimed file's
+            first and last centimetre would creep at the rest's pace, and each retime of
+            it would move the movement's start a centimetre on.
     """
 
     start: int
@@ -72,6 +80,14 @@ class Movement:
     label: str
     via: tuple[int, ...]
     retreats: tuple[Retreat, ...]
+    motion_start: int = -1
+    motion_end: int = -1
+
+    @property
+    def rest_to_rest(self) -> tuple[int, int]:
+        """(first, last) sample of the motion from rest to rest (see ``motion_start``)."""
+        first = self.start if self.motion_start < 0 else self.motion_start
+        return first, self.end if self.motion_end < 0 else self.motion_end
 
     @property
     def waypoint_count(self) -> int:
@@ -96,11 +112,19 @@ and ends when it first comes within it of its end point: the settling at a waypo
 belongs to the rest there, not to the movement."""
 
 
-def _trim(kin: Kinematics, start: int, end: int, limit: float) -> tuple[int, int]:
+_Span = tuple[int, int, int, int]
+"""(first, last) sample of a movement, then (first, last) of its motion from rest to rest."""
+
+
+def _trim(kin: Kinematics, start: int, end: int, limit: float) -> _Span:
+    """The movement in [start, end]: from its first to its last sample above ``limit``,
+    less the first and last centimetre when it is long (then
+    (first, last, first above, last above))."""
     moving = np.flatnonzero(kin.rest_speed_m_s[start : end + 1] > limit)
     if len(moving) == 0:
-        return start, end
+        return start, end, start, end
     a, b = start + int(moving[0]), start + int(moving[-1])
+    motion = (a, b)
     x = kin.smooth_position_m
     if np.linalg.norm(x[b] - x[a]) > 4 * ARRIVAL_RADIUS_M:
         left = np.flatnonzero(np.linalg.norm(x[a : b + 1] - x[a], axis=1) > ARRIVAL_RADIUS_M)
@@ -109,7 +133,7 @@ def _trim(kin: Kinematics, start: int, end: int, limit: float) -> tuple[int, int
             a2, b2 = a + max(int(left[0]) - 1, 0), a + int(arrived[0])
             if b2 > a2:
                 a, b = a2, b2
-    return a, b
+    return a, b, *motion
 
 
 WAYPOINT_REACH_M = 0.05
@@ -247,19 +271,19 @@ def reach_radius_m(waypoints_m: FloatArray) -> float:
 
 def movements_between_waypoints(
     kin: Kinematics, found: list[int], names: list[str], th: Thresholds
-) -> list[tuple[int, int, str]]:
+) -> list[tuple[_Span, str]]:
     """Movements between known waypoints, visited in order: between their closest
     approaches ``found`` (:func:`waypoint_approaches`), rests trimmed."""
     limit = stop_speed(kin, th)
     out = []
     for k in range(len(found) - 1):
-        a, b = _trim(kin, found[k], found[k + 1], limit)
-        if b > a:
-            out.append((a, b, f"{names[k]}->{names[k + 1]}"))
+        span = _trim(kin, found[k], found[k + 1], limit)
+        if span[1] > span[0]:
+            out.append((span, f"{names[k]}->{names[k + 1]}"))
     return out
 
 
-def movements_between_stops(kin: Kinematics, th: Thresholds) -> list[tuple[int, int, str]]:
+def movements_between_stops(kin: Kinematics, th: Thresholds) -> list[tuple[_Span, str]]:
     """Movements between stops (speed under :func:`stop_speed` for long enough)."""
     limit = stop_speed(kin, th)
     min_len = max(int(round(th.stop_min_duration_s / kin.dt_s)), 1)
@@ -268,13 +292,14 @@ def movements_between_stops(kin: Kinematics, th: Thresholds) -> list[tuple[int, 
     for a, b in _runs(~moving):
         if b - a + 1 < min_len and a > 0 and b < len(moving) - 1:
             moving[a : b + 1] = True
-    out: list[tuple[int, int, str]] = []
+    out: list[tuple[_Span, str]] = []
     for a0, b0 in _runs(moving):
-        a, b = _trim(kin, a0, b0, limit)
+        span = _trim(kin, a0, b0, limit)
+        a, b = span[:2]
         if b - a >= 2:
             segment = kin.position_m[a : b + 1]
             if np.max(np.linalg.norm(segment - segment[0], axis=1)) > 0.01:
-                out.append((a, b, str(len(out) + 1)))
+                out.append((span, str(len(out) + 1)))
     return out
 
 
@@ -437,9 +462,10 @@ def segment(
     if spans is None:
         spans = movements_between_stops(kin, th)
     out = []
-    for a, b, label in spans:
+    for (a, b, first, last), label in spans:
         retreats = find_retreats(kin, a, b, th)
-        out.append(Movement(a, b, label, via_points(kin, a, b, retreats, th), tuple(retreats)))
+        out.append(Movement(a, b, label, via_points(kin, a, b, retreats, th), tuple(retreats),
+                            first, last))  # fmt: skip
     return Segmentation(tuple(out), by, unvisited)
 
 

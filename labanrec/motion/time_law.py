@@ -1276,23 +1276,25 @@ def _movements(
                 if turned > 1e-3 else "")  # fmt: skip
         raise InputError(f"no movement to retime: the end effector does not move{also}",
                          path=trajectory.source)  # fmt: skip
-    # Each movement's path runs from leaving its first waypoint to arriving at its last;
-    # the rests between them (the recorded settling, a few millimetres) are bridged by
-    # joint-space Ruckig motions of the recorded rest durations.
+    # Each movement's path runs from where the arm leaves its rest to where it comes to
+    # rest again (Movement.rest_to_rest: annotate's movement and its first and last
+    # centimetre); the rests between them (the recorded settling, a few millimetres) are
+    # bridged by joint-space Ruckig motions of the recorded rest durations.
     t = kin.time_s
-    rests = [float(t[found[0].start] - t[0])]
-    rests += [float(t[n.start] - t[p.end]) for p, n in itertools.pairwise(found)]
+    spans = [m.rest_to_rest for m in found]
+    rests = [float(t[spans[0][0]] - t[0])]
+    rests += [float(t[n[0]] - t[p[1]]) for p, n in itertools.pairwise(spans)]
     x = kin.smooth_position_m
-    edges = [0, *(i for m in found for i in (m.start, m.end)), len(t) - 1]
+    edges = [0, *(i for span in spans for i in span), len(t) - 1]
     rest_paths = [D.path_length_m(x[a : b + 1]) if b > a else 0.0
                   for a, b in zip(edges[::2], edges[1::2], strict=True)]  # fmt: skip
-    src = _SourcePath(trajectory, [float(t[i]) for m in found for i in (m.start, m.end)])
+    src = _SourcePath(trajectory, [float(t[i]) for span in spans for i in span])
     movements = []
-    for k, m in enumerate(found):
-        length = D.path_length_m(kin.smooth_position_m[m.start : m.end + 1])
-        motion_s = float(t[m.end] - t[m.start])
+    for k, (m, (first, last)) in enumerate(zip(found, spans, strict=True)):
+        length = D.path_length_m(kin.smooth_position_m[first : last + 1])
+        motion_s = float(t[last] - t[first])
         vias = tuple(float(t[i]) for i in m.via)
-        a, b = src.snap(float(t[m.start])), src.snap(float(t[m.end]))
+        a, b = src.snap(float(t[first])), src.snap(float(t[last]))
         movements.append((a, b, m.label, length, motion_s, vias, rests[k], rest_paths[k]))
     return src, movements, rest_paths[-1]
 
