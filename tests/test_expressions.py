@@ -5,10 +5,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import jsonschema
 import pytest
 
 from labanrec.errors import ExpressionError, UnknownExpressionError
 from labanrec.laban.expressions import BUILTIN_EXPRESSIONS, get_expression, load_expression_file
+
+from .conftest import SCHEMAS
 
 # The paper's table (laban-spec.md), transcribed independently of the code.
 PAPER_TABLE = {
@@ -135,6 +138,26 @@ def test_malformed_file_names_the_bad_field(tmp_path: Path, patch: dict, field: 
     with pytest.raises(ExpressionError) as info:
         load_expression_file(path)
     assert field in str(info.value) and "bad.json" in str(info.value)
+
+
+def test_a_value_is_read_as_its_schema_spells_it(tmp_path: Path) -> None:
+    """The schema's values are lower case, a form's with its '-like': 'SUDDEN' or 'Wall'
+    in a file is refused, with the spelling to write (it had been read, so a file labanrec
+    took failed the schema that documents it)."""
+    schema = json.loads((SCHEMAS / "json" / "expression.schema.json").read_text())
+    for section, key, value, spelled in (("effort", "time", "SUDDEN", "sudden"),
+                                         ("shape", "form", "Wall", "wall-like"),
+                                         ("effort", "flow", "free ", "free")):  # fmt: skip
+        data = {**GOOD, section: {**GOOD[section], key: value}}
+        path = tmp_path / "upper.json"
+        path.write_text(json.dumps(data))
+        with pytest.raises(ExpressionError, match=f"{section}.{key}: .*write '{spelled}'"):
+            load_expression_file(path)
+        assert not jsonschema.Draft202012Validator(schema).is_valid(data)
+        data[section][key] = spelled  # the spelling named: read, and valid
+        path.write_text(json.dumps(data))
+        assert load_expression_file(path).name == "proud"
+        assert jsonschema.Draft202012Validator(schema).is_valid(data)
 
 
 def test_unparseable_and_unknown(tmp_path: Path) -> None:

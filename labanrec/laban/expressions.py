@@ -246,9 +246,13 @@ def _term(cls: type[Term], data: Mapping[str, Any], key: str, field: str) -> Any
     if not isinstance(value, str):
         raise ExpressionError(f"must be a string (got {value!r})", field=field)
     try:
-        return cls.parse(value)
+        term = cls.parse(value)
     except ValueError as exc:
         raise ExpressionError(str(exc), field=field) from None
+    if value != term.value:  # the file as its schema has it (schemas/json/expression...)
+        raise ExpressionError(f"must be one of {', '.join(cls.choices())} (got {value!r}: "
+                              f"write {term.value!r})", field=field)  # fmt: skip
+    return term
 
 
 def _section(data: Mapping[str, Any], key: str) -> Mapping[str, Any]:
