@@ -595,3 +595,27 @@ def test_a_stop_request_brings_the_arm_to_rest_and_keeps_the_log(tmp_path: Path)
     assert meta["result"] == "stopped" and meta["reason"] == INTERRUPTED
     assert_within_limits(read_command(out))
     assert not request_stop()  # done: nothing is simulating
+
+
+def test_a_fix_reads_the_file_as_the_command_did(tmp_path: Path) -> None:
+    """A refused replay of joints on another topic, read as a named arm: the fix it names
+    carries --topic and --robot (it had named ``labanrec replay FILE --rate ...`` alone:
+    read as the file's own arm, from the file's own JointState topic), and that fix
+    replays it."""
+    q, stamps = _source()
+    fast = tmp_path / "arm.mcap"
+    with RecordingWriter(fast) as writer:
+        writer.write_joint_states("/arm/joint_states", stamps // 8, robot.JOINT_NAMES, q)
+    ran = run("replay", str(fast), "--topic", "/arm/joint_states", "--robot=panda", "--dry-run")
+    assert ran.returncode == 1, ran.stderr
+    named = f"fix: labanrec replay {fast} --topic /arm/joint_states --robot=panda --rate "
+    assert named in ran.stderr, ran.stderr
+    fix = ran.stderr.split("fix: labanrec ")[1].split(" (checked")[0].split()
+    assert run(*fix, "--dry-run").returncode == 0
+    # Without those options the fix is the library's own.
+    from labanrec.cli.app import _fixes_reading_as_given
+
+    text = f"fix: labanrec replay {fast} --rate 0.5 (checked to pass)"
+    assert _fixes_reading_as_given(text, str(fast), ["replay", str(fast)]) == text
+    assert _fixes_reading_as_given(text, str(fast), ["replay", str(fast), "--robot", "fr3"]) == (
+        f"fix: labanrec replay {fast} --robot fr3 --rate 0.5 (checked to pass)")  # fmt: skip

@@ -15,6 +15,7 @@ import gc
 import json
 import os
 import re
+import shlex
 import signal
 import sys
 import threading
@@ -1022,6 +1023,36 @@ def _import_hint(exc: NotMcapError) -> str:
     return f"; it reads as {found}: import it first (labanrec import {path} -o {stem}.mcap)"
 
 
+READING_OPTIONS = ("--topic", "--robot", "--ee-frame", "--limits")
+"""The options that say how a stage reads its file (which topic, as which arm): a fix that
+names a stage on the same file (``labanrec replay FILE --rate 0.5``) needs them again.
+Each of replay, retime and export takes them all."""
+
+_FIXED_STAGES = ("replay", "retime", "export")
+
+
+def _fixes_reading_as_given(message: str, source: str | None, args: Sequence[str]) -> str:
+    """``message`` with the user's :data:`READING_OPTIONS` added to every ``labanrec
+    replay|retime|export SOURCE`` it names (the library names a fix for the trajectory it
+    was given, not the command line that read it: ``--robot`` and ``--topic`` had been left
+    out, so the fix read the file as another arm, or failed to find its joints)."""
+    if source is None:
+        return message
+    given: list[str] = []
+    for i, arg in enumerate(args):
+        flag = arg.split("=", 1)[0]
+        if flag in READING_OPTIONS:
+            given += [arg] if "=" in arg else args[i : i + 2]
+    if not given:
+        return message
+    options = shlex.join(given)
+    for stage in _FIXED_STAGES:
+        named = f"labanrec {stage} {source}"
+        message = re.sub(re.escape(named) + r"(?=[\s);,]|$)", lambda _: f"{named} {options}",
+                         message)  # fmt: skip
+    return message
+
+
 _TEMP_NAME = re.compile(r"\.(.+)\.[0-9a-f]{8}\.tmp")
 """An output's temporary file, ``.NAME.XXXXXXXX.tmp`` beside it, renamed to NAME when done."""
 
@@ -1067,7 +1098,8 @@ def _run(args: list[str], debug: bool) -> int:
         if debug:
             traceback.print_exc()
         hint = _import_hint(exc) if isinstance(exc, NotMcapError) else ""
-        click.echo(f"labanrec: error: {exc}{hint}", err=True)
+        click.echo(f"labanrec: error: {_fixes_reading_as_given(str(exc), exc.path, args)}"
+                   f"{hint}", err=True)  # fmt: skip
         return exc.exit_code
     except SystemExit as exc:
         return int(exc.code) if isinstance(exc.code, int) else (0 if exc.code is None else 2)
