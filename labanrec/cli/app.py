@@ -1048,7 +1048,8 @@ def _fixes_reading_as_given(message: str, source: str | None, args: Sequence[str
     options = shlex.join(given)
     for stage in _FIXED_STAGES:
         named = f"labanrec {stage} {source}"
-        message = re.sub(re.escape(named) + r"(?=[\s);,]|$)", lambda _: f"{named} {options}",
+        with_options = f"{named} {options}"
+        message = re.sub(re.escape(named) + r"(?=[\s);,]|$)", lambda _, w=with_options: w,
                          message)  # fmt: skip
     return message
 
