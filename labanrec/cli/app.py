@@ -1048,9 +1048,9 @@ def _fixes_reading_as_given(message: str, source: str | None, args: Sequence[str
     options = shlex.join(given)
     for stage in _FIXED_STAGES:
         named = f"labanrec {stage} {source}"
-        with_options = f"{named} {options}"
-        message = re.sub(re.escape(named) + r"(?=[\s);,]|$)", lambda _, w=with_options: w,
-                         message)  # fmt: skip
+        # A replacement string, its backslashes (a Windows path's) kept as they are.
+        with_options = f"{named} {options}".replace("\\", "\\\\")
+        message = re.sub(re.escape(named) + r"(?=[\s);,]|$)", with_options, message)
     return message
 
 
