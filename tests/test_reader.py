@@ -385,3 +385,28 @@ def test_info_says_the_duration_the_stages_read_when_the_stamps_disagree(tmp_pat
     assert f"Joints' duration:  {info.joints_duration_s:.3f} s by header.stamp" in format_info(info)
     plain = recording_info(SOURCE)  # stamps and log times agree: no second line
     assert "Joints' duration" not in format_info(plain)
+
+
+def test_info_says_when_the_description_is_another_arms(tmp_path: Path) -> None:
+    """A file with the Panda's joints under the FR3's /robot_description: info says the
+    stages need --robot panda (it printed the FR3 as the file's arm, and no limits beside
+    the joints, unsaid), as the stages do; a file whose description is its joints' arm
+    has no note."""
+    from labanrec.errors import InputError
+    from labanrec.io import mcapfile
+    from labanrec.io.info import format_info, recording_info
+    from labanrec.robot.arms import builtin_arm
+
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
+    mixed = tmp_path / "mixed.mcap"
+    with mcapfile.RecordingWriter(mixed) as writer:
+        writer.write("/robot_description", "std_msgs/msg/String",
+                     {"data": builtin_arm("fr3").urdf_text}, 0)  # fmt: skip
+        writer.write_joint_states("/joint_states", batch.stamps_ns, batch.names, batch.position)
+    info = recording_info(mixed)
+    assert info.arm is not None and info.arm.name == "fr3"
+    assert "its joints are the panda's, its /robot_description the fr3's" in info.arm_note
+    assert "--robot panda" in format_info(info)
+    with pytest.raises(InputError, match="give --robot panda"):
+        read_recording(mixed)
+    assert recording_info(RECORDINGS / "shy.mcap").arm_note == ""

@@ -11,8 +11,19 @@ from labanrec.errors import JointLayoutChanged, RecordingFormatError
 from labanrec.io import mcapfile
 from labanrec.io.channel_reader import read_joint_state_groups
 from labanrec.io.integrity import check_section_crcs
-from labanrec.io.recording import joint_topic, recorded_robot, resolve_arm, robot_description_of
-from labanrec.io.trajectory import infer_arm, merge_same_joints, message_times_ns
+from labanrec.io.recording import (
+    ROBOT_DESCRIPTION_TOPIC,
+    joint_topic,
+    recorded_robot,
+    resolve_arm,
+    robot_description_of,
+)
+from labanrec.io.trajectory import (
+    carries_arm_joints,
+    infer_arm,
+    merge_same_joints,
+    message_times_ns,
+)
 from labanrec.robot.arm import Arm
 
 
@@ -63,6 +74,8 @@ class RecordingInfo:
             it by (``header.stamp`` where the stamps increase, else the log time:
             :func:`~labanrec.io.trajectory.message_times_ns`), or None without one.
         joints_clock: That clock ("header.stamp" or "log time"), or "".
+        arm_note: Where the file's /robot_description is one arm's and its joints
+            another's: what the stages need (``--robot``), else "".
     """
 
     path: Path
@@ -78,6 +91,7 @@ class RecordingInfo:
     joints_topic: str = "/joint_states"
     joints_duration_s: float | None = None
     joints_clock: str = ""
+    arm_note: str = ""
 
     @property
     def duration_s(self) -> float:
@@ -122,6 +136,7 @@ def recording_info(
     # checked below, once the joints' chunks have been checked (their CRCs name a chunk).
     metadata = mcapfile.read_metadata(path, verify=False)
     recorded = recorded_robot(metadata)
+    given = arm
     arm = resolve_arm(path, robot_description_of(path, types), arm, topic=topic, channels=types,
                       recorded=recorded)  # fmt: skip
     batches = []
@@ -159,6 +174,15 @@ def recording_info(
                         non_finite=len(column) - len(finite),
                     )
                 )
+    note = ""
+    if given is None and arm is not None and batches and not carries_arm_joints(
+            batches[0].names, arm=arm):  # fmt: skip
+        # The description is another arm's: the stages refuse it (read_recording).
+        other = infer_arm(batches[0].names)
+        if other is not None and other.name != arm.name:
+            note = (f"its joints are the {other.name}'s, its {ROBOT_DESCRIPTION_TOPIC} the "
+                    f"{arm.name}'s: the stages read it with --robot {other.name} (or the "
+                    "arm's URDF)")  # fmt: skip
     check_section_crcs(path, ("data",))  # the metadata read above, checked now
     session = metadata.get("labanrec.session")
     expression = session.get("expression") if session else None
@@ -176,6 +200,7 @@ def recording_info(
         joints_topic=topic,
         joints_duration_s=timed[0],
         joints_clock=timed[1],
+        arm_note=note,
     )
 
 
@@ -219,6 +244,8 @@ def format_info(info: RecordingInfo) -> str:
         arm = info.arm
         lines.append(f"Arm:               {arm.name}, {arm.dof} joints, end effector "
                      f"{arm.ee_frame} (limits: {arm.limits_source})")  # fmt: skip
+        if info.arm_note:
+            lines.append(f"  note: {info.arm_note}")
         limits = dict(zip(arm.joint_names, zip(arm.limits.q_min_rad.tolist(),
                                                arm.limits.q_max_rad.tolist(), strict=True),
                           strict=True))  # fmt: skip
