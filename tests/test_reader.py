@@ -410,3 +410,38 @@ def test_info_says_when_the_description_is_another_arms(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="give --robot panda"):
         read_recording(mixed)
     assert recording_info(RECORDINGS / "shy.mcap").arm_note == ""
+
+
+def test_a_description_read_as_a_builtin_arm_must_be_that_arm(tmp_path: Path) -> None:
+    """A /robot_description whose meshes are not installed here (a real bag's) is read as
+    the built-in arm its joint names name only where its chain is that arm's: the Panda's
+    own URDF with franka_description's mesh paths reads as the Panda, but one whose
+    joint 4 sits 5 cm further out is refused, naming --robot (it was read as the Panda,
+    unsaid: its joints measured on another arm's chain)."""
+    import xml.etree.ElementTree as ET
+
+    from labanrec.errors import InputError
+    from labanrec.io import mcapfile
+    from labanrec.robot.arms import builtin_arm
+
+    panda = builtin_arm("panda")
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
+    text = panda.urdf_text.replace("package://example-robot-data/robots/panda_description",
+                                   "package://franka_description")  # fmt: skip
+    root = ET.fromstring(text)
+    for joint in root.findall("joint"):
+        if joint.get("name") == "panda_joint4":
+            origin = joint.find("origin")
+            assert origin is not None
+            x, y, z = (float(v) for v in origin.get("xyz", "0 0 0").split())
+            origin.set("xyz", f"{x + 0.05} {y} {z}")
+    longer = ET.tostring(root, encoding="unicode")
+    for name, description in (("real", text), ("longer", longer)):
+        path = tmp_path / f"{name}.mcap"
+        with mcapfile.RecordingWriter(path) as writer:
+            writer.write("/robot_description", "std_msgs/msg/String", {"data": description}, 0)
+            writer.write_joint_states("/joint_states", batch.stamps_ns, batch.names,
+                                      batch.position)  # fmt: skip
+    assert read_recording(tmp_path / "real.mcap").arm.name == "panda"
+    with pytest.raises(InputError, match=r"not the panda \(panda_joint4 sits 50.0 mm .*--robot"):
+        read_recording(tmp_path / "longer.mcap")

@@ -37,6 +37,8 @@ from labanrec.io.trajectory import (
 )
 from labanrec.robot.arm import Arm
 from labanrec.robot.arms import arm_for_description, as_recorded
+from labanrec.robot.kinematics import chain_difference
+from labanrec.robot.model import kinematics
 
 FloatArray = npt.NDArray[np.floating[Any]]
 
@@ -287,8 +289,15 @@ def resolve_arm(
         return as_recorded(arm_for_description(description, str(path)), recorded)
     except InputError as exc:
         named = _arm_by_names(path, topic, channels)
-        if named is not None:
-            return named
+        differs = "" if named is None else chain_difference(description, named,
+                                                            kinematics(named))  # fmt: skip
+        if named is not None and not differs:
+            return as_recorded(named, recorded)
+        if named is not None:  # another arm with the built-in's joint names: not that one
+            raise InputError(
+                f"{ROBOT_DESCRIPTION_TOPIC}: {exc.message}; its joints are named as the "
+                f"{named.name}'s, but it is not the {named.name} ({differs}): give --robot "
+                "with the arm's URDF", path=path) from None  # fmt: skip
         raise InputError(f"{ROBOT_DESCRIPTION_TOPIC}: {exc.message} (give --robot to choose "
                          "the arm)", path=path) from None  # fmt: skip
 

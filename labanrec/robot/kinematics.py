@@ -445,3 +445,54 @@ class ArmKinematics:
         joints = self.joint_positions(np.zeros(self.dof))
         chain = np.vstack([joints[1:], self.ee_position(np.zeros(self.dof))[None, :]])
         return float(np.sum(np.linalg.norm(np.diff(chain, axis=0), axis=1)))
+
+
+CHAIN_TOLERANCE_M = 1e-4
+"""How far a joint may sit from where another description of the same arm puts it (m)."""
+
+CHAIN_TOLERANCE_RAD = 1e-4
+"""How far it may be turned from it (rad)."""
+
+
+def chain_difference(urdf_text: str, arm: Arm, ref: ArmKinematics) -> str:
+    """How the chain a URDF (``urdf_text``) gives ``arm``'s joints differs from ``ref``'s
+    (``arm``'s own kinematics), or "" where it does not: each joint's type, its placement
+    on the one before it (the first joint's mounting aside: the root the positions are
+    reported in may differ), and the end-effector frame's on the last joint where the URDF
+    has that frame. A description that names a built-in arm's joints but cannot be read
+    whole here (its meshes are not installed) stands for the built-in only where this is
+    ""; else its joints would be measured on another arm's chain, unsaid."""
+    import pinocchio as pin
+
+    try:
+        model = pin.buildModelFromXML(urdf_text)
+    except (RuntimeError, ValueError) as exc:
+        return f"Pinocchio cannot build it: {str(exc).strip().splitlines()[0]}"
+    theirs, ours = model, ref.model
+    for k, name in enumerate(arm.joint_names):
+        if not theirs.existJointName(name):
+            return f"it has no joint {name}"
+        a, b = theirs.getJointId(name), ours.getJointId(name)
+        if theirs.joints[a].shortname() != ours.joints[b].shortname():
+            return f"{name} is a {theirs.joints[a].shortname()}, not a {ours.joints[b].shortname()}"
+        if k and (far := _apart(theirs.jointPlacements[a], ours.jointPlacements[b])):
+            return f"{name} sits {far} from where the {arm.name}'s is"
+    if theirs.existFrame(arm.ee_frame):
+        mine = theirs.frames[theirs.getFrameId(arm.ee_frame)]
+        other = ours.frames[ref.ee_frame_id]
+        if mine.parentJoint != theirs.getJointId(arm.joint_names[-1]):
+            return f"its {arm.ee_frame} is not on {arm.joint_names[-1]}"
+        if far := _apart(mine.placement, other.placement):
+            return f"its {arm.ee_frame} sits {far} from the {arm.name}'s"
+    return ""
+
+
+def _apart(a: Any, b: Any) -> str:
+    """How far apart two placements (Pinocchio SE3) are, as text, or "" within tolerance."""
+    import pinocchio as pin
+
+    gap_m = float(np.linalg.norm(a.translation - b.translation))
+    turn_rad = float(np.linalg.norm(pin.log3(a.rotation.T @ b.rotation)))
+    if gap_m <= CHAIN_TOLERANCE_M and turn_rad <= CHAIN_TOLERANCE_RAD:
+        return ""
+    return f"{gap_m * 1000:.1f} mm and {np.degrees(turn_rad):.1f} deg"
