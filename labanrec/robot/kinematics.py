@@ -462,7 +462,7 @@ def chain_difference(urdf_text: str, arm: Arm, ref: ArmKinematics) -> str:
     has that frame. A description that names a built-in arm's joints but cannot be read
     whole here (its meshes are not installed) stands for the built-in only where this is
     ""; else its joints would be measured on another arm's chain, unsaid."""
-    import pinocchio as pin
+    import pinocchio as pin  # lazy: start-up cost (as ArmKinematics)
 
     try:
         model = pin.buildModelFromXML(urdf_text)
@@ -489,7 +489,7 @@ def chain_difference(urdf_text: str, arm: Arm, ref: ArmKinematics) -> str:
 
 def _apart(a: Any, b: Any) -> str:
     """How far apart two placements (Pinocchio SE3) are, as text, or "" within tolerance."""
-    import pinocchio as pin
+    import pinocchio as pin  # lazy: start-up cost (as ArmKinematics)
 
     gap_m = float(np.linalg.norm(a.translation - b.translation))
     turn_rad = float(np.linalg.norm(pin.log3(a.rotation.T @ b.rotation)))
