@@ -224,3 +224,58 @@ def test_a_built_in_arm_cut_short_keeps_its_limits_for_its_joints() -> None:
     assert short.joint_names == xarm.joint_names[:5]
     np.testing.assert_array_equal(short.limits.q_max_rad, xarm.limits.q_max_rad[:5])
     np.testing.assert_array_equal(short.home_q_rad, xarm.home_q_rad[:5])
+
+
+def test_a_users_urdf_with_relative_meshes_is_read_back_as_its_own_arm(tmp_path: Path) -> None:
+    """A take imported on a user's URDF whose meshes sit beside it (relative paths; joints
+    named as the xArm 7's, its forearm 5 cm longer) is read back on that URDF's chain from
+    any folder while the URDF is where it was (the import record names it); moved away, the
+    file is refused naming --robot. It had been read as the xArm 7, unsaid."""
+    import re
+    import shutil
+    import xml.etree.ElementTree as ET
+
+    from labanrec.io.recording import read_recording
+    from labanrec.robot import model_root
+
+    from .incli import run
+
+    xarm = builtin_arm("xarm7")
+    folder = tmp_path / "arm"
+    package = "package://example-robot-data/robots/xarm_description/"
+    text = xarm.urdf_text
+    for mesh in set(re.findall(r'filename="(package://[^"]+)"', text)):
+        relative = mesh[len(package) :]
+        (folder / relative).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(model_root() / "xarm_description" / relative, folder / relative)
+        text = text.replace(mesh, relative)
+    root = ET.fromstring(text)
+    for joint in root.findall("joint"):
+        if joint.get("name") == "joint4" and (origin := joint.find("origin")) is not None:
+            x, y, z = (float(v) for v in origin.get("xyz", "0 0 0").split())
+            origin.set("xyz", f"{x + 0.05} {y} {z}")
+    urdf = folder / "long.urdf"
+    urdf.write_text(ET.tostring(root, encoding="unicode"))
+    t = np.arange(0.0, 4.0, 0.01)
+    q = xarm.home_q_rad + 0.3 * np.sin(np.pi * t / 4.0)[:, None] * np.eye(7)[1]
+    table = tmp_path / "take.csv"
+    names = ",".join(xarm.joint_names)
+    table.write_text(
+        f"time_s,{names}\n"
+        + "".join(
+            f"{ti:.3f}," + ",".join(f"{v:.6f}" for v in row) + "\n"
+            for ti, row in zip(t, q, strict=True)
+        )
+    )
+    out = tmp_path / "take.mcap"
+    ran = run("import", str(table), "--robot", str(urdf), "-o", str(out))
+    assert ran.returncode == 0, ran.stderr
+    read = read_recording(out)
+    assert read.metadata["labanrec.import"]["urdf"] == str(urdf.resolve())
+    assert read.arm.urdf_path == urdf.resolve()
+    own = load_arm(urdf)
+    np.testing.assert_allclose(kinematics(read.arm).ee_position(q[100]),
+                               kinematics(own).ee_position(q[100]), atol=1e-9)  # fmt: skip
+    shutil.move(folder, tmp_path / "moved")
+    with pytest.raises(InputError, match=r"not the xarm7 \(joint4 sits 50.0 mm.*--robot"):
+        read_recording(out)

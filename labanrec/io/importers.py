@@ -55,7 +55,12 @@ from labanrec.io.blocks import BlockWriter
 from labanrec.io.channel_reader import MAGIC as MCAP_MAGIC
 from labanrec.io.channel_reader import first_joint_names, iter_channel, read_joint_state_groups
 from labanrec.io.mcapfile import RecordingWriter
-from labanrec.io.recording import choose_held_topic, choose_joint_topic, sha256_of
+from labanrec.io.recording import (
+    IMPORT_METADATA,
+    choose_held_topic,
+    choose_joint_topic,
+    sha256_of,
+)
 from labanrec.io.trajectory import (
     GAP_FACTOR,
     MIN_RATE_HZ,
@@ -72,12 +77,11 @@ from labanrec.io.trajectory import (
     shared_topic,
 )
 from labanrec.robot.arm import Arm
+from labanrec.robot.model import model_root
 from labanrec.version import __version__
 
 FloatArray = npt.NDArray[np.float64]
 
-IMPORT_METADATA = "labanrec.import"
-"""The metadata record of an imported file."""
 IMPORT_SCHEMA_VERSION = 1
 IMPORT_FORMATS = ("rosbag2", "rosbag1", "mcap", "csv", "tsv", "json", "npy", "npz", "hdf5")
 """The formats :func:`read_source` reads (``--format``)."""
@@ -1611,6 +1615,15 @@ def derived_velocity(time_s: FloatArray, q: FloatArray) -> FloatArray:
     return np.gradient(q, time_s, axis=0, edge_order=2)
 
 
+def _users_urdf(arm: Arm) -> str | None:
+    """The absolute path of an arm's URDF file when it is a user's (not example-robot-data's
+    or built in), else None."""
+    if arm.urdf_path is None:
+        return None
+    path = arm.urdf_path.resolve()
+    return None if path.is_relative_to(model_root().resolve()) else str(path)
+
+
 def import_metadata(source: ImportedSource, episode: Episode, sha256: str,
                     derived: Sequence[str]) -> dict[str, object]:  # fmt: skip
     """The ``labanrec.import`` metadata record (``schemas/json/labanrec.import.schema.json``)."""
@@ -1628,6 +1641,8 @@ def import_metadata(source: ImportedSource, episode: Episode, sha256: str,
         "velocities_replaced": episode.velocities_replaced,
         "clock_jumps_s": list(episode.clock_jumps_s),
         "source_joint_names": list(episode.source_joint_names),
+        # A user's URDF: where its description's relative mesh paths lead when read back.
+        "urdf": _users_urdf(episode.arm),
         "joint_names": list(episode.arm.message_joint_names),
         "time_source": episode.time_source,
         "source_start_ns": episode.t0_ns,

@@ -14,7 +14,6 @@ from labanrec.io.integrity import check_section_crcs
 from labanrec.io.recording import (
     ROBOT_DESCRIPTION_TOPIC,
     joint_topic,
-    recorded_robot,
     resolve_arm,
     robot_description_of,
 )
@@ -135,10 +134,9 @@ def recording_info(
     # The arm as recorded (its session's frame and limits); the data section's CRC is
     # checked below, once the joints' chunks have been checked (their CRCs name a chunk).
     metadata = mcapfile.read_metadata(path, verify=False)
-    recorded = recorded_robot(metadata)
     given = arm
     arm = resolve_arm(path, robot_description_of(path, types), arm, topic=topic, channels=types,
-                      recorded=recorded)  # fmt: skip
+                      metadata=metadata)  # fmt: skip
     batches = []
     timed: tuple[float | None, str] = (None, "")
     if any(c.topic == topic for c in channels):

@@ -48,6 +48,8 @@ RETIME_METADATA = "labanrec.retime"
 """The metadata record of a retimed file: the request and the expected Effort."""
 REPLAY_METADATA = "labanrec.replay"
 """The metadata record of a replay log: the source, the options, the phases, the result."""
+IMPORT_METADATA = "labanrec.import"
+"""The metadata record of an imported log: the source, the options, what import changed."""
 ROBOT_DESCRIPTION_TOPIC = "/robot_description"
 STRING_TYPE = "std_msgs/msg/String"
 
@@ -265,7 +267,7 @@ def resolve_arm(
     *,
     topic: str = DEFAULT_JOINT_TOPIC,
     channels: Mapping[str, str] | None = None,
-    recorded: Mapping[str, Any] | None = None,
+    metadata: Mapping[str, Mapping[str, object]] | None = None,
 ) -> Arm | None:
     """The arm of a recording: ``arm`` when given (``--robot``), else the arm its
     ``/robot_description`` names (:func:`labanrec.robot.arms.arm_for_description`), else
@@ -274,9 +276,11 @@ def resolve_arm(
 
     A description labanrec will not read (a real bag's URDF whose meshes are not installed
     here, a joint without limits) leaves the choice to the joint names of ``topic`` when
-    they name a built-in arm (``channels``: the file's, to look them up). ``recorded``:
-    the ``robot`` of the file's ``labanrec.session`` record (its end-effector frame,
-    limits and home pose are the arm's, :func:`labanrec.robot.arms.as_recorded`).
+    they name a built-in arm (``channels``: the file's, to look them up) and its chain is
+    that arm's. ``metadata``: the file's records; its ``labanrec.session`` record's
+    ``robot`` holds the arm's end-effector frame, limits and home pose
+    (:func:`labanrec.robot.arms.as_recorded`), and the URDF file a description was read
+    from is where its relative mesh paths lead (:func:`_urdf_file_of`).
 
     Raises:
         InputError: a /robot_description labanrec will not read, of joints no built-in arm
@@ -284,9 +288,12 @@ def resolve_arm(
     """
     if arm is not None or description is None:
         return arm
+    recorded = recorded_robot(metadata or {})
     try:
         # As the take was recorded on it: the session's --ee-frame and --limits.
-        return as_recorded(arm_for_description(description, str(path)), recorded)
+        return as_recorded(arm_for_description(description, str(path),
+                                               _urdf_file_of(description, metadata)),
+                           recorded)  # fmt: skip
     except InputError as exc:
         named = _arm_by_names(path, topic, channels)
         differs = "" if named is None else chain_difference(description, named,
@@ -300,6 +307,32 @@ def resolve_arm(
                 "with the arm's URDF", path=path) from None  # fmt: skip
         raise InputError(f"{ROBOT_DESCRIPTION_TOPIC}: {exc.message} (give --robot to choose "
                          "the arm)", path=path) from None  # fmt: skip
+
+
+def _urdf_file_of(description: str, metadata: Mapping[str, Mapping[str, object]] | None
+                  ) -> Path | None:  # fmt: skip
+    """The URDF file a recording's description was read from, where the file names it
+    (``labanrec.session``'s ``robot.urdf``, ``labanrec.import``'s ``urdf``: an absolute
+    path) and it is still there with that very text, or None. Its folder is where the
+    description's relative mesh paths lead (a user's URDF beside its meshes)."""
+    if not metadata:
+        return None
+    session = metadata.get(SESSION_METADATA) or {}
+    robot = session.get("robot") if isinstance(session, Mapping) else None
+    named = [robot.get("urdf") if isinstance(robot, Mapping) else None,
+             (metadata.get(IMPORT_METADATA) or {}).get("urdf")]  # fmt: skip
+    for name in named:
+        if not isinstance(name, str) or not name.endswith((".urdf", ".xml")):
+            continue
+        candidate = Path(name)
+        try:
+            if (candidate.is_absolute() and candidate.is_file()
+                    and candidate.stat().st_size <= len(description.encode()) + 1
+                    and candidate.read_text() == description):  # fmt: skip
+                return candidate
+        except (OSError, UnicodeDecodeError):
+            continue
+    return None
 
 
 def _summary_of(path: Path) -> Summary:
@@ -336,10 +369,10 @@ def arm_of_file(
     # Unchecked here: this chooses the arm only, and its caller (view) reads every file
     # through read_recording, which checks the data section's CRC (a second whole pass
     # of each file had been made here).
-    recorded = (None if arm is not None or description is None
-                else recorded_robot(mcapfile.read_metadata(path, verify=False)))  # fmt: skip
+    metadata = (None if arm is not None or description is None
+                else mcapfile.read_metadata(path, verify=False))  # fmt: skip
     resolved = resolve_arm(path, description, arm, topic=topic, channels=channels,
-                           recorded=recorded)  # fmt: skip
+                           metadata=metadata)  # fmt: skip
     return resolved or _arm_by_names(path, topic, channels) or default_arm()
 
 
@@ -377,7 +410,7 @@ def read_recording(
     # chunk): below, before anything read is returned.
     metadata = mcapfile.read_metadata(path, verify=False)
     chosen = resolve_arm(path, description, arm, topic=topic, channels=channels,
-                         recorded=recorded_robot(metadata))  # fmt: skip
+                         metadata=metadata)  # fmt: skip
     held = _held_topic(topic, channels, chosen, names_of)
     try:
         trajectory = load_trajectory(path, topic=topic, joints=joints, arm=chosen,

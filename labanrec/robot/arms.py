@@ -511,8 +511,10 @@ def _limit_values(arm: Arm, joints: Sequence[str] | None = None) -> dict[str, An
 
 
 @functools.cache
-def arm_for_description(text: str, source: str) -> Arm:
-    """The arm a file's ``/robot_description`` names (see the module).
+def arm_for_description(text: str, source: str, urdf_path: Path | None = None) -> Arm:
+    """The arm a file's ``/robot_description`` names (see the module); ``urdf_path``: the
+    URDF file it is the text of, whose folder its relative mesh paths are read in (a
+    recording's description has no folder of its own).
 
     Raises:
         InputError: a URDF labanrec will not read (see :mod:`labanrec.robot.urdf`) or with
@@ -522,7 +524,7 @@ def arm_for_description(text: str, source: str) -> Arm:
         builtin = builtin_arm(name)
         if text == builtin.urdf_text:
             return builtin
-    read_urdf_text(text, source=source)
+    read_urdf_text(text, source=source, base_dir=None if urdf_path is None else urdf_path.parent)
     root = ET.fromstring(text)
     movable = {j.get("name") for j in root.findall("joint") if j.get("type") != "fixed"}
     links = {link.get("name") for link in root.findall("link")}
@@ -538,12 +540,12 @@ def arm_for_description(text: str, source: str) -> Arm:
         if ee not in links:
             ee = _fixed_tip(root, _child_of(root, builtin.joint_names[-1]))
         arm = arm_from_urdf_text(
-            text, source=source, ee_frame=ee, name=builtin.name,
+            text, source=source, ee_frame=ee, name=builtin.name, urdf_path=urdf_path,
             overrides=_limit_values(builtin),
         )  # fmt: skip
         if arm.joint_names == builtin.joint_names:
             return arm
-    return arm_from_urdf_text(text, source=source)
+    return arm_from_urdf_text(text, source=source, urdf_path=urdf_path)
 
 
 def as_recorded(arm: Arm, robot: Mapping[str, Any] | None) -> Arm:
