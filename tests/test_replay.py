@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shlex
 from pathlib import Path
 
 import jsonschema
@@ -603,19 +604,19 @@ def test_a_fix_reads_the_file_as_the_command_did(tmp_path: Path) -> None:
     read as the file's own arm, from the file's own JointState topic), and that fix
     replays it."""
     q, stamps = _source()
-    fast = tmp_path / "arm.mcap"
+    fast = tmp_path / "my arm.mcap"  # a space: the fix quotes the path, as a shell needs
     with RecordingWriter(fast) as writer:
         writer.write_joint_states("/arm/joint_states", stamps // 8, robot.JOINT_NAMES, q)
     ran = run("replay", str(fast), "--topic", "/arm/joint_states", "--robot=panda", "--dry-run")
     assert ran.returncode == 1, ran.stderr
-    named = f"fix: labanrec replay {fast} --topic /arm/joint_states --robot=panda --rate "
+    named = f"fix: labanrec replay '{fast}' --topic /arm/joint_states --robot=panda --rate "
     assert named in ran.stderr, ran.stderr
-    fix = ran.stderr.split("fix: labanrec ")[1].split(" (checked")[0].split()
+    fix = shlex.split(ran.stderr.split("fix: labanrec ")[1].split(" (checked")[0])
     assert run(*fix, "--dry-run").returncode == 0
     # Without those options the fix is the library's own.
     from labanrec.cli.app import _fixes_reading_as_given
 
-    text = f"fix: labanrec replay {fast} --rate 0.5 (checked to pass)"
+    text = f"fix: labanrec replay '{fast}' --rate 0.5 (checked to pass)"
     assert _fixes_reading_as_given(text, str(fast), ["replay", str(fast)]) == text
     assert _fixes_reading_as_given(text, str(fast), ["replay", str(fast), "--robot", "fr3"]) == (
-        f"fix: labanrec replay {fast} --robot fr3 --rate 0.5 (checked to pass)")  # fmt: skip
+        f"fix: labanrec replay '{fast}' --robot fr3 --rate 0.5 (checked to pass)")  # fmt: skip

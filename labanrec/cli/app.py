@@ -1020,7 +1020,8 @@ def _import_hint(exc: NotMcapError) -> str:
     if found is None:
         return ""
     stem = path.name.split(".")[0] or "log"
-    return f"; it reads as {found}: import it first (labanrec import {path} -o {stem}.mcap)"
+    return (f"; it reads as {found}: import it first (labanrec import {shlex.quote(str(path))} "
+            f"-o {shlex.quote(stem + '.mcap')})")  # fmt: skip
 
 
 READING_OPTIONS = ("--topic", "--robot", "--ee-frame", "--limits")
@@ -1047,7 +1048,7 @@ def _fixes_reading_as_given(message: str, source: str | None, args: Sequence[str
         return message
     options = shlex.join(given)
     for stage in _FIXED_STAGES:
-        named = f"labanrec {stage} {source}"
+        named = f"labanrec {stage} {shlex.quote(source)}"
         # A replacement string, its backslashes (a Windows path's) kept as they are.
         with_options = f"{named} {options}".replace("\\", "\\\\")
         message = re.sub(re.escape(named) + r"(?=[\s);,]|$)", with_options, message)

@@ -50,6 +50,7 @@ from __future__ import annotations
 import itertools
 import math
 import queue
+import shlex
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -378,8 +379,8 @@ def _retime_fix(trajectory: JointTrajectory, *, torque: bool = False,
     except (InputError, CheckFailed):
         return unknown
     return (
-        f"labanrec retime {trajectory.source} --speed {speed:g} -o SLOW.mcap, then replay "
-        "SLOW.mcap (checked to pass)"
+        f"labanrec retime {shlex.quote(trajectory.source)} --speed {speed:g} -o SLOW.mcap, "
+        "then replay SLOW.mcap (checked to pass)"
     )
 
 
@@ -446,7 +447,7 @@ def check_memory(trajectory: JointTrajectory, options: ReplayOptions) -> None:
         f"too long to replay whole in the memory it may take: its command "
         f"({options.loops * play_steps * DT_S:.0f} s at 1 kHz) needs about {needed / gb:.2f} GB, "
         f"{have}; fix: replay it in windows of {window_s:g} s of the log, each fits: "
-        f"labanrec replay {trajectory.source} --start-offset {start:g} --until "
+        f"labanrec replay {shlex.quote(trajectory.source)} --start-offset {start:g} --until "
         f"{first_end:g}, then {rest}",
         window_s,
         path=trajectory.source,
@@ -461,7 +462,7 @@ def _position_fix(trajectory: JointTrajectory, options: ReplayOptions) -> str:
     q, t = trajectory.q_rad, trajectory.time_s
     if looks_like_degrees(q):
         return ("the log's positions look like degrees: labanrec import "
-                f"{trajectory.source} --degrees converts them")  # fmt: skip
+                f"{shlex.quote(trajectory.source)} --degrees converts them")  # fmt: skip
     inside = np.all((q >= lim.q_min_rad) & (q <= lim.q_max_rad), axis=1)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
     runs = sorted(zip(edges[::2], edges[1::2] - 1, strict=True),
@@ -611,7 +612,7 @@ def _rate_fix(trajectory: JointTrajectory, options: ReplayOptions, command: Play
         contact = _contact_at(trajectory, chosen)
         checked = f"inside the limits; at that rate {contact}" if contact else "checked to pass"
         # The command with the user's other options (the rate was checked with them).
-        named = f"labanrec replay {trajectory.source} {_options_text(chosen)}"
+        named = f"labanrec replay {shlex.quote(trajectory.source)} {_options_text(chosen)}"
         if chosen.until_s != options.until_s:  # the first window
             return (
                 f"{named} ({checked}; the whole log at that rate needs more memory than the "
@@ -686,8 +687,9 @@ def _start_speed_fix(trajectory: JointTrajectory, options: ReplayOptions) -> str
             plan_replay(trajectory, tried, suggest=False)
         except (PreflightFailed, InputError):
             continue
-        return (f"labanrec replay {trajectory.source} {_options_text(tried)} (the moves to the "
-                "start and back slower; checked to pass)").replace("  ", " ")  # fmt: skip
+        return (f"labanrec replay {shlex.quote(trajectory.source)} {_options_text(tried)} "
+                "(the moves to the start and back slower; checked to pass)"
+                ).replace("  ", " ")  # fmt: skip
     return ""
 
 
