@@ -983,8 +983,8 @@ def _plan_segments(
 ) -> list[Segment]:
     """Holds and movements with their new durations (before the limits are checked).
 
-    ``movements`` holds, per movement: its span of source time (leaving its first
-    waypoint, arriving at its last), label, end-effector path length, recorded duration,
+    ``movements`` holds, per movement: its span of source time (from rest to rest:
+    leaving its first waypoint, coming to rest at its last), label, end-effector path length, recorded duration,
     recorded via points, the duration of the rest before it and the end effector's path
     in that rest (``last_rest_path_m``: in the one after the last).
     """
@@ -1305,8 +1305,8 @@ class MovementPath:
 
     Attributes:
         label: The movement's label ("A->B").
-        src_start_s: Source time where it leaves its first waypoint.
-        src_end_s: Source time where it arrives at its last.
+        src_start_s: Source time where it leaves its rest at its first waypoint.
+        src_end_s: Source time where it comes to rest at its last.
         s_knots: The path parameter at the knots (see :data:`JOINT_ARC_WEIGHT_M`).
         q_knots_rad: Joint positions at the knots (K, dof): the path is the cubic spline
             (not-a-knot, scipy's default) through them, at rest at both ends.
