@@ -277,8 +277,8 @@ def test_requests_longer_than_the_retimer_plans_and_logs_too_short_are_refused(
             batch.names, np.vstack([np.repeat(batch.position[:1], len(held), axis=0),
                                     batch.position]))  # fmt: skip
     for source, args, error in (
-        (shy, ["--duration", "1e5"], "movement 1 A->B would last 21265 s, longer than the 3600 s"),
-        (shy, ["--speed", "0.001"], "movement 3 C->A would last 4480 s, longer than the 3600 s"),
+        (shy, ["--duration", "1e5"], "a rest would last 6135 s, longer than the 3600 s"),
+        (shy, ["--speed", "0.001"], "movement 3 C->A would last 4500 s, longer than the 3600 s"),
         (waited, ["--duration", "1e4"], "a rest would last 8823 s"),
     ):
         ran = run("retime", str(source), *args, "-o", str(out))
@@ -481,3 +481,29 @@ def test_retiming_a_retimed_file_again_keeps_its_movements(name: str, tmp_path: 
     assert np.allclose(durations[2], durations[1], rtol=0.02), durations
     assert np.allclose(durations[1], durations[0], rtol=0.02), durations
     assert abs(speeds[2] - speeds[0]) < 0.15 * speeds[0], speeds
+
+
+def test_a_quick_stroke_from_rest_keeps_its_waypoints(tmp_path: Path) -> None:
+    """Joint 1 swung 1 rad out and back in 0.3 s strokes, rests between (100 Hz): timed
+    from rest to rest, ``--flow bound`` takes each stroke through its two ends only and
+    ``--flow free --waypoints 3`` through one via point (a still arm 20 ms from a
+    stroke's ends had read as a reversal: 4 and 5 waypoints, stops near both ends)."""
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
+    q0 = batch.position[0, :7]
+    s = np.linspace(0.0, 1.0, 30)
+    ramp = 10 * s**3 - 15 * s**4 + 6 * s**5
+    parts, now = [np.repeat(q0[None], 50, axis=0)], q0.copy()
+    for swing in (1.0, -1.0):
+        goal = now + swing * np.eye(7)[0]
+        parts += [now + ramp[:, None] * (goal - now), np.repeat(goal[None], 50, axis=0)]
+        now = goal
+    q = np.concatenate(parts)
+    source = tmp_path / "strokes.mcap"
+    with mcapfile.RecordingWriter(source) as writer:
+        writer.write_joint_states("/joint_states", 10_000_000 * np.arange(len(q)),
+                                  robot.JOINT_NAMES[:7], q)  # fmt: skip
+    for request, vias in ((RetimeRequest(flow=Flow.BOUND), 0),
+                          (RetimeRequest(flow=Flow.FREE, waypoints=3), 1)):  # fmt: skip
+        result = retime(source, tmp_path / f"{vias}.mcap", request)
+        moves = [seg for seg in result.segments if seg.kind == "movement"]
+        assert len(moves) == 2 and all(len(m.waypoint_params) == vias for m in moves), moves

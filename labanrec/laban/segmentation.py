@@ -118,13 +118,14 @@ _Span = tuple[int, int, int, int]
 
 def _trim(kin: Kinematics, start: int, end: int, limit: float) -> _Span:
     """The movement in [start, end]: from its first to its last sample above ``limit``,
-    less the first and last centimetre when it is long (then
-    (first, last, first above, last above))."""
-    moving = np.flatnonzero(kin.rest_speed_m_s[start : end + 1] > limit)
+    less the first and last centimetre when it is long; then where its motion leaves and
+    regains the rest: the run above ``limit`` that holds each end (a twitch of the
+    settling before the arm sets off, above the limit for a moment, is the rest's)."""
+    speed = kin.rest_speed_m_s
+    moving = np.flatnonzero(speed[start : end + 1] > limit)
     if len(moving) == 0:
         return start, end, start, end
     a, b = start + int(moving[0]), start + int(moving[-1])
-    motion = (a, b)
     x = kin.smooth_position_m
     if np.linalg.norm(x[b] - x[a]) > 4 * ARRIVAL_RADIUS_M:
         left = np.flatnonzero(np.linalg.norm(x[a : b + 1] - x[a], axis=1) > ARRIVAL_RADIUS_M)
@@ -133,7 +134,11 @@ def _trim(kin: Kinematics, start: int, end: int, limit: float) -> _Span:
             a2, b2 = a + max(int(left[0]) - 1, 0), a + int(arrived[0])
             if b2 > a2:
                 a, b = a2, b2
-    return a, b, *motion
+    still_before = np.flatnonzero(speed[start : a + 1] <= limit)
+    still_after = np.flatnonzero(speed[b : end + 1] <= limit)
+    first = start + int(still_before[-1]) if len(still_before) else start
+    last = b + int(still_after[0]) if len(still_after) else end
+    return a, b, first, last
 
 
 WAYPOINT_REACH_M = 0.05

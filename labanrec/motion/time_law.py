@@ -444,12 +444,20 @@ class _ArcPath:
         return np.interp(s, self.s, self.tau)
 
 
+CUSP_MOTION_SHARE = 0.01
+"""The joint speed, as a share of a movement's peak, at which the arm counts as moving on
+either side of a cusp (see :func:`_cusps`)."""
+
+
 def _cusps(src: _SourcePath, arc: _ArcPath) -> list[float]:
     """Arc-length positions where the recorded motion reverses (as at a retreat's turn).
 
     A cusp is a minimum of the recorded joint speed, under 8 % of the movement's peak,
     where the direction of motion 20 ms before and after points backwards (a negative
-    dot product): the path turns back on itself there and must be passed at rest.
+    dot product) and the arm moves both then (at :data:`CUSP_MOTION_SHARE` of the peak at
+    least): the path turns back on itself there and must be passed at rest. (A movement
+    runs from rest to rest: 20 ms from its ends the arm may be still, and the sign of the
+    product of a still arm's rounding is no reversal.)
     """
     speed = np.linalg.norm(src.d1(arc.tau), axis=1)
     peak = float(speed.max()) if len(speed) else 0.0
@@ -459,7 +467,8 @@ def _cusps(src: _SourcePath, arc: _ArcPath) -> list[float]:
         if slowest and 0.02 * arc.length < arc.s[i] < 0.98 * arc.length:
             before = src.d1(np.array([arc.tau[i] - 0.02]))[0]
             after = src.d1(np.array([arc.tau[i] + 0.02]))[0]
-            if float(before @ after) < 0.0:
+            moving = min(np.linalg.norm(before), np.linalg.norm(after)) > CUSP_MOTION_SHARE * peak
+            if moving and float(before @ after) < 0.0:
                 out.append(float(arc.s[i]))
     merged: list[float] = []
     for c in out:
@@ -984,9 +993,9 @@ def _plan_segments(
     """Holds and movements with their new durations (before the limits are checked).
 
     ``movements`` holds, per movement: its span of source time (from rest to rest:
-    leaving its first waypoint, coming to rest at its last), label, end-effector path length, recorded duration,
-    recorded via points, the duration of the rest before it and the end effector's path
-    in that rest (``last_rest_path_m``: in the one after the last).
+    leaving its first waypoint, coming to rest at its last), label, end-effector path
+    length, recorded duration, recorded via points, the duration of the rest before it and
+    the end effector's path in that rest (``last_rest_path_m``: in the one after the last).
     """
     chosen = set(request.movements) or set(range(1, len(movements) + 1))
     unknown = sorted(chosen - set(range(1, len(movements) + 1)))
