@@ -507,3 +507,29 @@ def test_a_quick_stroke_from_rest_keeps_its_waypoints(tmp_path: Path) -> None:
         result = retime(source, tmp_path / f"{vias}.mcap", request)
         moves = [seg for seg in result.segments if seg.kind == "movement"]
         assert len(moves) == 2 and all(len(m.waypoint_params) == vias for m in moves), moves
+
+
+def test_a_shortest_retime_of_a_log_without_waypoints_keeps_its_movements_apart(
+    tmp_path: Path,
+) -> None:
+    """Shy as a bare 100 Hz log (no session: annotate finds its movements between stops)
+    retimed to the shortest duration it names: each rest between movements lasts at least
+    STOP_REST_S, and annotate still finds 3 movements (a --duration had squeezed a rest
+    to 0.299 s, under annotate's 0.3 s stop: 2 movements)."""
+    from labanrec.motion.time_law import STOP_REST_S
+
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
+    t = (batch.stamps_ns - batch.stamps_ns[0]) / 1e9
+    grid = np.arange(0.0, t[-1], 0.01)
+    q = np.stack([np.interp(grid, t, batch.position[:, j]) for j in range(7)], axis=1)
+    bare = tmp_path / "bare.mcap"
+    with mcapfile.RecordingWriter(bare) as writer:
+        writer.write_joint_states("/joint_states", np.round(grid * 1e9).astype(np.int64),
+                                  robot.JOINT_NAMES[:7], q)  # fmt: skip
+    with pytest.raises(InfeasibleRequest) as refused:
+        retime(bare, tmp_path / "no.mcap", RetimeRequest(duration_s=1.0))
+    result = retime(bare, tmp_path / "short.mcap",
+                    RetimeRequest(duration_s=refused.value.shortest_s))  # fmt: skip
+    rests = [s for s in result.segments[1:-1] if s.kind == "rest"]
+    assert len(rests) == 2 and min(s.duration_s for s in rests) >= STOP_REST_S - 1e-9
+    assert len(annotate(tmp_path / "short.mcap").movements) == 3

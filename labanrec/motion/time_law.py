@@ -254,6 +254,9 @@ class Segment:
         source_path_m: For a rest, the end effector's recorded path length in it (what the
             joint-space bridge replaces: a few millimetres of settling, or the motion
             before the first movement and after the last).
+        min_s: For a rest between two movements that annotate tells apart by the stop
+            between them (a log without labanrec's waypoints), the shortest it may be
+            (:data:`STOP_REST_S`); else 0.
     """
 
     kind: str
@@ -269,6 +272,14 @@ class Segment:
     changed: bool = False
     fastest_s: float = 0.0
     source_path_m: float = 0.0
+    min_s: float = 0.0
+
+
+STOP_REST_S = 1.2 * DEFAULT_THRESHOLDS.stop_min_duration_s
+"""The shortest rest between two movements found between stops: annotate's stop duration
+with a fifth more (a shorter rest, where a --duration squeezed it, joined the movements
+on each side into one: an imported shy read as 2 movements, or 1, Indirect and
+Retreating)."""
 
 
 @dataclass(frozen=True)
@@ -1133,12 +1144,12 @@ def _build(src: _SourcePath, segments: list[Segment], finger: FloatArray,
             waypoints.extend(count + 1 + m for m in planned.marks)
             waypoints += [count, count + len(q_seg)]
         else:
-            q_seg, dq_seg = _bridge(src, seg.src_start_s, seg.src_end_s, seg.duration_s)
+            q_seg, dq_seg = _bridge(src, seg.src_start_s, seg.src_end_s,
+                                    max(seg.duration_s, seg.min_s))  # fmt: skip
             if len(q_seg) == 0:
                 continue
             seg = replace(seg, duration_s=len(q_seg) / CONTROL_RATE_HZ,
-                          fastest_s=_bridge(src, seg.src_start_s, seg.src_end_s, 0.0)[0].shape[0]
-                          / CONTROL_RATE_HZ)  # fmt: skip
+                          fastest_s=_fastest_s(src, seg))  # fmt: skip
         qs.append(q_seg)
         dqs.append(dq_seg)
         count += len(q_seg)
@@ -1223,7 +1234,8 @@ def _source_times(segments: Sequence[Segment], n: int) -> FloatArray:
 def _fastest_s(src: _SourcePath, seg: Segment) -> float:
     """The shortest duration the limits allow a segment."""
     if seg.kind == "rest":
-        return len(_bridge(src, seg.src_start_s, seg.src_end_s, 0.0)[0]) / CONTROL_RATE_HZ
+        bridge_s = len(_bridge(src, seg.src_start_s, seg.src_end_s, 0.0)[0]) / CONTROL_RATE_HZ
+        return max(bridge_s, _up_to_ms(seg.min_s))
     return _plan_timed_movement(src, replace(seg, duration_s=0.0)).fastest_s
 
 
@@ -1269,15 +1281,17 @@ def _feasible(result: RetimedTrajectory) -> bool:
 
 def _movements(
     trajectory: JointTrajectory, waypoints_m: FloatArray | None, waypoint_names: list[str] | None
-) -> tuple[_SourcePath, list[_Movement], float]:
+) -> tuple[_SourcePath, list[_Movement], float, bool]:
     """The source path, the movements (see :func:`_plan_segments`), as annotate splits
-    them, and the end effector's path length after the last."""
+    them, the end effector's path length after the last, and whether annotate finds them
+    between stops (no waypoints it passes in order)."""
     if len(trajectory.time_s) < MIN_SOURCE_SAMPLES:
         raise InputError(f"recording too short to retime ({trajectory.duration_s:.3f} s, "
                          f"{len(trajectory.time_s)} samples; at least {MIN_SOURCE_SAMPLES})",
                          path=trajectory.source)  # fmt: skip
     kin = D.kinematics(trajectory)
-    found = segment(kin, DEFAULT_THRESHOLDS, waypoints_m, waypoint_names).movements
+    split = segment(kin, DEFAULT_THRESHOLDS, waypoints_m, waypoint_names)
+    found = split.movements
     if not found:
         turned = float(np.max(np.ptp(trajectory.q_rad, axis=0))) if len(trajectory.q_rad) else 0.0
         also = (f" (the joints do, by up to {turned:.3f} rad: retime times the end effector's "
@@ -1305,7 +1319,7 @@ def _movements(
         vias = tuple(float(t[i]) for i in m.via)
         a, b = src.snap(float(t[first])), src.snap(float(t[last]))
         movements.append((a, b, m.label, length, motion_s, vias, rests[k], rest_paths[k]))
-    return src, movements, rest_paths[-1]
+    return src, movements, rest_paths[-1], split.by == "stops"
 
 
 @dataclass(frozen=True)
@@ -1338,7 +1352,7 @@ def movement_paths(
     benchmark and the tests time them with toppra directly); a measured overshoot at a
     position limit set onto it, as :func:`retime_trajectory` does."""
     trajectory, _ = clamp_to_position_limits(trajectory)
-    src, movements, _ = _movements(trajectory, waypoints_m, waypoint_names)
+    src, movements, *_ = _movements(trajectory, waypoints_m, waypoint_names)
     out = []
     for a, b, label, *_ in movements:
         path = _movement_path(src, a, b, PATH_SMOOTHING_S)
@@ -1447,8 +1461,11 @@ def _retimed(
     # The retimed path follows the log: inside the position limits, or refused. A measured
     # arm's overshoot at a limit it tracks (a replay's log) is set onto the limit, and said.
     trajectory, clamp = clamp_to_position_limits(trajectory)
-    src, movements, last_rest_m = _movements(trajectory, waypoints_m, waypoint_names)
+    src, movements, last_rest_m, by_stops = _movements(trajectory, waypoints_m, waypoint_names)
     segments = _plan_segments(trajectory, movements, request, last_rest_m)
+    if by_stops:  # the rests between the movements keep them apart (STOP_REST_S)
+        segments = [replace(s, min_s=STOP_REST_S) if s.kind == "rest" and 0 < k < len(segments) - 1
+                    else s for k, s in enumerate(segments)]  # fmt: skip
     held = np.array([value for _, value in trajectory.arm.held_joints], dtype=np.float64)
     finger = (
         np.median(trajectory.finger_m, axis=0)
