@@ -235,15 +235,39 @@ def limit_ratios(samples: Samples, path: Path, limits: JointLimits) -> dict[str,
 # ---------------------------------------------------------------------- writing
 
 
+BAG_FILE_SUFFIXES = (".yaml", ".mcap", ".db3", ".db3-shm", ".db3-wal")
+"""What a rosbag2 bag folder holds (its metadata and storage files): the only folder an
+export replaces (``--force``)."""
+
+
+def _not_a_bag(folder: Path) -> str:
+    """Why an existing folder is no rosbag2 bag an export may replace, or ""."""
+    if not (folder / "metadata.yaml").is_file():
+        return "it has no metadata.yaml"
+    for entry in sorted(folder.iterdir()):
+        if entry.is_symlink() or not entry.is_file() or not entry.name.endswith(BAG_FILE_SUFFIXES):
+            return f"it holds {entry.name}, which no bag has"
+    return ""
+
+
 def _check_target(output: Path, force: bool, *, folder: bool = False) -> None:
     if output.exists() and not (output.is_file() or output.is_dir()):
         raise InputError(mcapfile.NOT_A_REGULAR_FILE, path=output)
+    if folder and output.suffix.lower() in (".mcap", ".db3", ".bag"):
+        # The bag is a folder holding OUT/OUT.mcap: -o out.mcap made out.mcap/out.mcap.mcap.
+        raise InputError(f"a rosbag2 bag is a folder: name it without {output.suffix} "
+                         "(the folder holds metadata.yaml and the storage file)",
+                         path=output)  # fmt: skip
     if output.exists() or output.is_symlink():
         if not force:
             raise OutputExistsError("already exists; pass --force to overwrite it", path=output)
         if output.is_dir() != folder:
             kind = "a folder" if output.is_dir() else "a file"
             raise InputError(f"is {kind}; not replaced by an export", path=output)
+        if folder and (why := _not_a_bag(output)):
+            # --force replaces a bag, never another folder (it had been removed whole).
+            raise InputError(f"is a folder but no rosbag2 bag ({why}); not replaced by an "
+                             "export: give -o a new folder", path=output)  # fmt: skip
     parent = output.absolute().parent
     if parent.exists() and not parent.is_dir():
         raise InputError("is a file, not a folder to write the output in", path=parent)
