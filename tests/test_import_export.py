@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import errno
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -651,7 +652,7 @@ def test_an_export_refused_for_its_sparse_points_names_the_rate_that_passes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Arc-Like Hesitant retimed Sudden keeps the limits at 1 kHz, but the spline through
-    its points at the default 10 Hz overshoots (1.25 of joint 4's acceleration limit). The
+    its points at the default 10 Hz overshoots (1.19 of joint 6's acceleration limit). The
     refusal had said only 'retime it slower first: labanrec retime --speed' (at 0.8 still
     refused; 0.5 makes it Sustained); it now names the denser --rate that passes, checked,
     and that export's goal, too large for one command-line argument, is said to need
@@ -664,12 +665,16 @@ def test_an_export_refused_for_its_sparse_points_names_the_rate_that_passes(
     capsys.readouterr()
     assert main(["export", str(retimed), "--to", "ros2-trajectory", "-o", str(goal)]) == 1
     err = capsys.readouterr().err.strip()
-    said = (
-        "not exported (the recorded motion keeps the limits; the spline through its points "
-        "at 10 Hz does not: --rate 200 passes, checked)"
-    )
-    assert err.endswith(said), err
+    said = re.search(
+        r"not exported \(the recorded motion keeps the limits; the spline through its points "
+        r"at 10 Hz does not: --rate (\d+) passes, checked\)$", err)  # fmt: skip
+    assert said, err
     assert not goal.exists()
+    assert main(["export", str(retimed), "--to", "ros2-trajectory", "-o", str(goal),
+                 "--rate", said.group(1)]) == 0  # fmt: skip
+    goal.unlink()
+    goal.with_suffix(".mcap").unlink(missing_ok=True)
+    capsys.readouterr()
     assert main(["export", str(retimed), "--to", "ros2-trajectory", "-o", str(goal),
                  "--rate", "200"]) == 0  # fmt: skip
     out = capsys.readouterr().out
@@ -1482,3 +1487,28 @@ def test_import_of_a_device_says_it_is_not_a_file(tmp_path: Path) -> None:
     """/dev/zero (a FIFO, a device) had been 'no such file'."""
     with pytest.raises(InputError, match="is not a regular file"):
         import_file(Path("/dev/zero"), tmp_path / "x.mcap")
+
+
+def test_a_rosbag2_export_replaces_a_bag_only(tmp_path: Path) -> None:
+    """``--force`` replaces an existing bag; any other folder is refused and kept (it had
+    been removed whole: a thesis folder's paper.tex and figures were gone), as is a name
+    ending in .mcap (it had made out.mcap/out.mcap.mcap)."""
+    from .incli import run
+
+    shy = str(RECORDINGS / "shy.mcap")
+    thesis = tmp_path / "thesis"
+    (thesis / "figs").mkdir(parents=True)
+    (thesis / "paper.tex").write_text("x")
+    ran = run("export", shy, "--to", "rosbag2", "-o", str(thesis), "--force")
+    assert ran.returncode == 2 and "is a folder but no rosbag2 bag" in ran.stderr, ran.stderr
+    assert (thesis / "paper.tex").read_text() == "x" and (thesis / "figs").is_dir()
+    bag = tmp_path / "bag"
+    assert run("export", shy, "--to", "rosbag2", "-o", str(bag)).returncode == 0
+    assert run("export", shy, "--to", "rosbag2", "-o", str(bag), "--force").returncode == 0
+    assert sorted(p.name for p in bag.iterdir()) == ["bag.mcap", "metadata.yaml"]
+    (bag / "notes.txt").write_text("mine")  # a bag with the user's own file in it: kept
+    ran = run("export", shy, "--to", "rosbag2", "-o", str(bag), "--force")
+    assert ran.returncode == 2 and "it holds notes.txt" in ran.stderr, ran.stderr
+    ran = run("export", shy, "--to", "rosbag2", "-o", str(tmp_path / "out.mcap"))
+    assert ran.returncode == 2 and "name it without .mcap" in ran.stderr
+    assert not (tmp_path / "out.mcap").exists()
