@@ -155,6 +155,10 @@ def write_outputs(result: StudyResult, folder: str | Path, *, force: bool = Fals
     """Write the report, the tables and the figures into ``folder`` (each file whole, or not
     at all: a temporary file, then rename).
 
+    A study output this run does not write (the VAD files of an earlier run with a
+    lexicon) counts as in the way too: with ``force`` it is removed, so the folder holds
+    one run's results only.
+
     Raises:
         OutputExistsError: a file exists and ``force`` is False (checked before any is written).
     """
@@ -164,9 +168,9 @@ def write_outputs(result: StudyResult, folder: str | Path, *, force: bool = Fals
         raise InputError("exists and is not a folder", path=folder)
     valued = result.coverage is not None and bool(result.values["measure"].isin(AXES).any())
     names = list(OUTPUTS) + (list(VAD_OUTPUTS) if valued else [])  # no label valued: none
-    targets = [folder / n for n in names]
+    ours = [folder / n for n in (*OUTPUTS, *VAD_OUTPUTS)]
     if not force:
-        for target in targets:
+        for target in ours:
             if target.exists():
                 raise OutputExistsError("exists; pass --force to overwrite it", path=target)
     folder.mkdir(parents=True, exist_ok=True)
@@ -227,6 +231,9 @@ def write_outputs(result: StudyResult, folder: str | Path, *, force: bool = Fals
         finally:
             temp.unlink(missing_ok=True)
         written.append(target)
+    for stale in ours:  # an earlier run's output this one has none of (--force)
+        if stale not in written and stale.is_file():
+            stale.unlink()
     return written
 
 
