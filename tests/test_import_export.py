@@ -1512,3 +1512,20 @@ def test_a_rosbag2_export_replaces_a_bag_only(tmp_path: Path) -> None:
     ran = run("export", shy, "--to", "rosbag2", "-o", str(tmp_path / "out.mcap"))
     assert ran.returncode == 2 and "name it without .mcap" in ran.stderr
     assert not (tmp_path / "out.mcap").exists()
+
+
+def test_a_table_of_another_arms_joints_is_not_read_as_numbered_columns(tmp_path: Path) -> None:
+    """A Panda table (panda_joint1..7) imported with --robot xarm7 is refused naming whose
+    joints they are (its columns had been read as a numbered family, joint1..7 under the
+    prefix panda_: exit 0, joint 4 far outside the xArm's range, unsaid); --joints reads
+    them as the xArm's when that is what they are."""
+    from .incli import run
+
+    table = tmp_path / "shy.csv"
+    assert run("export", str(SHY), "--to", "csv", "-o", str(table)).returncode == 0
+    ran = run("import", str(table), "--robot", "xarm7", "-o", str(tmp_path / "x.mcap"))
+    assert ran.returncode == 2 and "are the panda's, not the xarm7's" in ran.stderr, ran.stderr
+    assert not (tmp_path / "x.mcap").exists()
+    named = ",".join(f"panda_joint{i}" for i in range(1, 8))
+    ran = run("import", str(table), "--joints", named, "-o", str(tmp_path / "p.mcap"))
+    assert ran.returncode == 0, ran.stderr

@@ -616,7 +616,10 @@ def match_columns(
     try:
         columns, fingers = match_arm_joints(names, joints, robot)
     except InputError:
-        if joints is not None:
+        other = infer_arm(names)
+        if joints is not None or (other is not None and other.name != robot.name):
+            # Another arm's own joints (panda_joint1.. under --robot xarm7) are no numbered
+            # family of this arm's: they had been read as joint1..7, unsaid.
             raise
     if columns is None:
         families = {
