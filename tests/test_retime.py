@@ -533,3 +533,10 @@ def test_a_shortest_retime_of_a_log_without_waypoints_keeps_its_movements_apart(
     rests = [s for s in result.segments[1:-1] if s.kind == "rest"]
     assert len(rests) == 2 and min(s.duration_s for s in rests) >= STOP_REST_S - 1e-9
     assert len(annotate(tmp_path / "short.mcap").movements) == 3
+
+
+def test_a_long_duration_is_met_to_the_millisecond(tmp_path: Path) -> None:
+    """Sad at --duration 60: its slow movements' time laws are met to DURATION_MATCH, and
+    the rests take up what they fall short by (it had lasted 59.96 s)."""
+    result = retime(RECORDINGS / "sad.mcap", tmp_path / "long.mcap", RetimeRequest(duration_s=60.0))
+    assert abs(result.time_s[-1] - 60.0) <= 2e-3, result.time_s[-1]

@@ -1429,9 +1429,21 @@ def _largest_speed(trajectory: JointTrajectory, request: RetimeRequest, estimate
 def _rests_taking_up(planned: list[Segment], done: Sequence[Segment], asked_s: float
                      ) -> list[Segment] | None:  # fmt: skip
     """``planned`` with its changed rests shortened (each by its share of what it has above
-    its shortest) by what the built ``done`` lasts beyond ``asked_s``, or None when it
-    lasts no longer (to a control period) or the rests cannot take it up."""
+    its shortest) by what the built ``done`` lasts beyond ``asked_s``, or lengthened (each
+    by its share of their time) by what it falls short of it (a slow movement's time law
+    is met to :data:`DURATION_MATCH`: sad at --duration 300 had lasted 299.68 s); None
+    when it lasts ``asked_s`` (to a control period) or the rests cannot take it up."""
     over = sum(s.duration_s for s in done if s.changed) - asked_s
+    if over < -1.0 / CONTROL_RATE_HZ:
+        rests = {k: seg.duration_s for k, seg in enumerate(planned)
+                 if seg.kind == "rest" and seg.changed and seg.duration_s > 0}  # fmt: skip
+        if not rests:
+            return None
+        total = sum(rests.values())
+        out = list(planned)
+        for k, d in rests.items():
+            out[k] = _with_duration(planned[k], d - over * d / total)
+        return out
     if over <= 1.0 / CONTROL_RATE_HZ:
         return None
     fastest = {(s.kind, s.src_start_s): s.fastest_s for s in done if s.kind == "rest"}
