@@ -540,3 +540,14 @@ def test_a_long_duration_is_met_to_the_millisecond(tmp_path: Path) -> None:
     the rests take up what they fall short by (it had lasted 59.96 s)."""
     result = retime(RECORDINGS / "sad.mcap", tmp_path / "long.mcap", RetimeRequest(duration_s=60.0))
     assert abs(result.time_s[-1] - 60.0) <= 2e-3, result.time_s[-1]
+
+
+def test_a_free_retiming_at_the_fewest_waypoints_names_no_fewer(tmp_path: Path) -> None:
+    """Spoke-Like Hesitant retimed --flow free --waypoints 3 reads Bound: the note no longer
+    names fewer --waypoints, which the CLI refuses under 3."""
+    out = tmp_path / "free.mcap"
+    ran = run("retime", str(RECORDINGS / "spoke-like-hesitant.mcap"), "--flow", "free",
+              "--waypoints", "3", "-o", str(out))  # fmt: skip
+    assert ran.returncode == 0, ran.stderr
+    assert "even at 3, the fewest --waypoints" in ran.stdout, ran.stdout
+    assert "fewer --waypoints" not in ran.stdout

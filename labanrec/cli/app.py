@@ -513,10 +513,12 @@ def retime(
                 f"{segment.src_end_s - segment.src_start_s:.2f} s -> {segment.duration_s:.2f} s "
                 f"({segment.flow}, {len(segment.waypoint_params) + 2} waypoints)"
             )
-    _note_what_it_reads(target, flow_asked=flow is not None, time_asked=request.time is not None)
+    _note_what_it_reads(target, flow_asked=flow is not None, time_asked=request.time is not None,
+                        waypoints=request.waypoints)  # fmt: skip
 
 
-def _note_what_it_reads(target: Path, *, flow_asked: bool, time_asked: bool) -> None:
+def _note_what_it_reads(target: Path, *, flow_asked: bool, time_asked: bool,
+                        waypoints: int | None = None) -> None:  # fmt: skip
     """A --speed, --duration or --flow changes the pace, not the Time the file is checked
     against (``--time`` asks for one), a --flow asks for a Flow the count may not read, and
     a --time keeps the Flow, which a faster time law may not (it need not slow down at the
@@ -568,8 +570,14 @@ def _note_what_it_reads(target: Path, *, flow_asked: bool, time_asked: bool) -> 
             click.echo(
                 f"  note: its Flow reads {violation.measured_label} ({violation.measured:g} "
                 f"waypoints a movement, the median; threshold {violation.threshold:g}), not "
-                f"{violation.expected}, so annotate fails it (fewer --waypoints leave the "
-                "count room for each dip)"
+                f"{violation.expected}, so annotate fails it ("
+                + (
+                    "fewer --waypoints leave the count room for each dip)"
+                    if waypoints is None or waypoints > 3
+                    else "3, the fewest --waypoints, leave no dip the count reads here: its via "
+                    "point falls where the count leaves out a retreat and its advance, or "
+                    "this pace smooths it away)"
+                )
                 if violation.expected == "free"
                 else f"  note: its Flow reads {violation.measured_label} "
                 f"({violation.measured:g} waypoints a movement, the median), not "
