@@ -574,8 +574,8 @@ def _note_what_it_reads(target: Path, *, flow_asked: bool, time_asked: bool,
                 + (
                     "fewer --waypoints leave the count room for each dip)"
                     if waypoints is None or waypoints > 3
-                    else "3, the fewest --waypoints, leave no dip the count reads here: its via "
-                    "point falls where the count leaves out a retreat and its advance, or "
+                    else "even at 3, the fewest --waypoints, the count reads no dip here: the "
+                    "via point falls where the count leaves out a retreat and its advance, or "
                     "this pace smooths it away)"
                 )
                 if violation.expected == "free"
