@@ -1529,3 +1529,22 @@ def test_a_table_of_another_arms_joints_is_not_read_as_numbered_columns(tmp_path
     named = ",".join(f"panda_joint{i}" for i in range(1, 8))
     ran = run("import", str(table), "--joints", named, "-o", str(tmp_path / "p.mcap"))
     assert ran.returncode == 0, ran.stderr
+
+
+def test_an_empty_table_cell_is_a_missing_value(tmp_path: Path) -> None:
+    """A CSV cell left empty (pandas writes NaN so) is read as 'nan' is: its row dropped
+    and said (it had been refused: "could not convert string ''")."""
+    from .incli import run
+
+    table = tmp_path / "shy.csv"
+    assert run("export", str(SHY), "--to", "csv", "-o", str(table)).returncode == 0
+    lines = table.read_text().splitlines()[:2000]
+    for row, cell in ((500, ""), (600, "nan")):
+        cells = lines[row].split(",")
+        cells[3] = cell
+        lines[row] = ",".join(cells)
+    gappy = tmp_path / "gappy.csv"
+    gappy.write_text("\n".join(lines) + "\n")
+    ran = run("import", str(gappy), "-o", str(tmp_path / "gappy.mcap"))
+    assert ran.returncode == 0, ran.stderr
+    assert "dropped: 2 with a non-finite time or position" in ran.stdout, ran.stdout

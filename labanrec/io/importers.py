@@ -593,6 +593,11 @@ def _numbered_families(names: Sequence[str], dof: int) -> dict[str, dict[int, in
     return out
 
 
+def _cell_or_nan(cell: str) -> float:
+    """A table cell as a number; an empty one as NaN (a missing value)."""
+    return float(cell) if cell.strip() else math.nan
+
+
 def match_columns(
     names: Sequence[str], joints: Sequence[str] | None, arm: Arm | None = None
 ) -> tuple[list[int], list[int] | None, list[int]]:
@@ -1157,8 +1162,18 @@ def read_table(path: Path, options: ImportOptions, delimiter: str | None) -> Epi
     try:
         with warnings.catch_warnings():  # "input contained no data": said below, in one line
             warnings.simplefilter("ignore", UserWarning)
-            data = np.loadtxt(io.StringIO(text), delimiter=delimiter, skiprows=skip, ndmin=2,
-                              comments="#", dtype=np.float64)  # fmt: skip
+            try:
+                data = np.loadtxt(io.StringIO(text), delimiter=delimiter, skiprows=skip,
+                                  ndmin=2, comments="#", dtype=np.float64)  # fmt: skip
+            except ValueError as exc:
+                if "string ''" not in str(exc):
+                    raise
+                # An empty cell is a missing value (pandas writes NaN so), read as "nan"
+                # is: the rows are then dropped as a NaN's are, and said. (Per cell in
+                # Python, so only for a table that has one.)
+                data = np.loadtxt(io.StringIO(text), delimiter=delimiter, skiprows=skip,
+                                  ndmin=2, comments="#", dtype=np.float64,
+                                  converters=_cell_or_nan)  # fmt: skip
     except ValueError as exc:
         detail = str(exc).strip().splitlines()[0]
         if "columns" in detail or "number of" in detail:
