@@ -12,6 +12,7 @@ from __future__ import annotations
 import errno
 import json
 import re
+import shlex
 from pathlib import Path
 from typing import Any
 
@@ -1548,3 +1549,19 @@ def test_an_empty_table_cell_is_a_missing_value(tmp_path: Path) -> None:
     ran = run("import", str(gappy), "-o", str(tmp_path / "gappy.mcap"))
     assert ran.returncode == 0, ran.stderr
     assert "dropped: 2 with a non-finite time or position" in ran.stdout, ran.stdout
+
+
+def test_the_commands_named_after_a_success_quote_their_paths(tmp_path: Path) -> None:
+    """A file with a space in its name: the command import names to inspect it, and the
+    one export names to send its goal, quote it as a shell needs (they had been printed
+    bare, so the shell split the name)."""
+    from .incli import run
+
+    table = tmp_path / "my take.csv"
+    assert run("export", str(SHY), "--to", "csv", "-o", str(table)).returncode == 0
+    take = tmp_path / "my take.mcap"
+    ran = run("import", str(table), "-o", str(take))
+    assert ran.returncode == 0 and f"labanrec info {shlex.quote(str(take))}" in ran.stdout
+    goal = tmp_path / "my goal.yaml"
+    ran = run("export", str(take), "--to", "ros2-trajectory", "-o", str(goal))
+    assert ran.returncode == 0 and f'"$(cat {shlex.quote(str(goal))})"' in ran.stdout, ran.stdout

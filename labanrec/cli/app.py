@@ -124,7 +124,9 @@ def _streaming(viewer: Any) -> Iterator[None]:
         raise
     saved = viewer.close()
     if saved is not None:
-        click.echo(f"wrote {saved}: the live stream, open it with `rerun {saved}`")
+        click.echo(
+            f"wrote {saved}: the live stream, open it with `rerun {shlex.quote(str(saved))}`"
+        )
 
 
 def _a_file(file: Path) -> Path:
@@ -924,7 +926,7 @@ def view(
             raise
         return  # Ctrl-C once the web viewer is served (even at once) is its documented end: 0
     if written is not None:
-        click.echo(f"wrote {written}: open it with `rerun {written}`")
+        click.echo(f"wrote {written}: open it with `rerun {shlex.quote(str(written))}`")
 
 
 @cli.command()
@@ -970,11 +972,13 @@ def demo(output_dir: Path, seed: int, force: bool, quiet: bool, no_video: bool) 
                 on_step("rendering the grid video of the six ...")
             video = write_video(output_dir, [row.result.path for row in rows], force=force)
     click.echo(format_demo(rows, retimed, replays))
-    click.echo(f"\nopen the run in Rerun: rerun {rrd}\nthe overview figure: {png}")
+    click.echo(
+        f"\nopen the run in Rerun: rerun {shlex.quote(str(rrd))}\nthe overview figure: {png}"
+    )
     click.echo(
         f"shy for ros2_control (a FollowJointTrajectory goal): {goal}\n"
         "  ros2 action send_goal /<controller>/follow_joint_trajectory "
-        f'control_msgs/action/FollowJointTrajectory "$(cat {goal})"'
+        f'control_msgs/action/FollowJointTrajectory "$(cat {shlex.quote(str(goal))})"'
     )
     if video is not None:
         click.echo(f"the six side by side: {video}")

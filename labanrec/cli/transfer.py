@@ -5,6 +5,7 @@ Thin commands over :mod:`labanrec.io.importers` and :mod:`labanrec.io.exporters`
 
 from __future__ import annotations
 
+import shlex
 from pathlib import Path
 from typing import Any
 
@@ -107,7 +108,7 @@ def import_command(
         if record.get("reordered"):
             notes.append(f"{record['reordered']} messages put back in their stamps' order")
         click.echo(f"wrote {path}" + (f" ({'; '.join(notes)})" if notes else ""))
-    click.echo(f"inspect it with: labanrec info {written[0]}")
+    click.echo(f"inspect it with: labanrec info {shlex.quote(str(written[0]))}")
 
 
 @click.command("export")
@@ -167,16 +168,18 @@ def export_command(
     if fmt == "ros2-trajectory" and result.path.suffix.lower() in (".yaml", ".yml"):
         size = result.path.stat().st_size
         if size < ARGUMENT_MAX_BYTES:
+            goal = shlex.quote(str(result.path))
             click.echo(
                 "send it with: ros2 action send_goal /<controller>/follow_joint_trajectory "
-                f'control_msgs/action/FollowJointTrajectory "$(cat {result.path})"'
+                f'control_msgs/action/FollowJointTrajectory "$(cat {goal})"'
             )
         else:  # "$(cat FILE)" would fail: "Argument list too long"
             bag = result.path.with_suffix(".mcap")
             click.echo(
                 f"it is {size / 1024:.0f} KiB, more than the {ARGUMENT_MAX_BYTES // 1024} KiB "
                 "Linux passes as one command-line argument, so ros2 action send_goal cannot "
-                f"take it; export it as {bag} (--to ros2-trajectory -o {bag}) and publish it to "
-                f"the controller's topic: ros2 bag play {bag} --remap "
+                f"take it; export it as {bag} (--to ros2-trajectory -o {shlex.quote(str(bag))}) "
+                f"and publish it to the controller's topic: ros2 bag play "
+                f"{shlex.quote(str(bag))} --remap "
                 "/joint_trajectory:=/<controller>/joint_trajectory"
             )
