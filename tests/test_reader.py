@@ -445,3 +445,16 @@ def test_a_description_read_as_a_builtin_arm_must_be_that_arm(tmp_path: Path) ->
     assert read_recording(tmp_path / "real.mcap").arm.name == "panda"
     with pytest.raises(InputError, match=r"not the panda \(panda_joint4 sits 50.0 mm .*--robot"):
         read_recording(tmp_path / "longer.mcap")
+
+
+def test_info_refuses_a_topic_the_file_lacks_and_names_joints_of_another_arm(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``info --topic /joint_state`` (a typo) is exit 2 naming the file's JointState
+    topics (it had printed the rest, without joints, exit 0); ``info --robot xarm7`` of a
+    Panda take says its joints are not the xArm's (it printed the xArm, unsaid)."""
+    shy = str(RECORDINGS / "shy.mcap")
+    assert main(["info", shy, "--topic", "/joint_state"]) == 2
+    assert "no topic /joint_state (its JointState topics: /joint_states)" in capsys.readouterr().err
+    assert main(["info", shy, "--robot", "xarm7"]) == 0
+    assert "its joints are not the xarm7's, they are the panda's" in capsys.readouterr().out

@@ -321,7 +321,15 @@ def info(
     from labanrec.io.info import format_info, recording_info
 
     arm = arm_from_options(robot, ee_frame, limits_file)
-    click.echo(format_info(recording_info(file, topic, arm=arm)))
+    summary = recording_info(file, topic, arm=arm)
+    named = click.get_current_context().get_parameter_source("topic")
+    if named is not click.core.ParameterSource.DEFAULT and topic not in {
+            c.topic for c in summary.channels}:  # fmt: skip
+        # A --topic the file lacks (a typo) had printed the rest and no joints, exit 0.
+        joint_topics = [c.topic for c in summary.channels if c.type_name.endswith("JointState")]
+        raise InputError(f"no topic {topic} (its JointState topics: "
+                         f"{', '.join(joint_topics) or 'none'})", path=file)  # fmt: skip
+    click.echo(format_info(summary))
 
 
 @cli.command()

@@ -173,11 +173,14 @@ def recording_info(
                     )
                 )
     note = ""
-    if given is None and arm is not None and batches and not carries_arm_joints(
-            batches[0].names, arm=arm):  # fmt: skip
-        # The description is another arm's: the stages refuse it (read_recording).
+    if arm is not None and batches and not carries_arm_joints(batches[0].names, arm=arm):
         other = infer_arm(batches[0].names)
-        if other is not None and other.name != arm.name:
+        if given is not None:  # --robot names an arm these joints are not
+            theirs = f", they are the {other.name}'s" if other is not None else ""
+            note = (f"its joints are not the {arm.name}'s{theirs}: the stages refuse them "
+                    f"as the {arm.name}'s")  # fmt: skip
+        elif other is not None and other.name != arm.name:
+            # The description is another arm's: the stages refuse it (read_recording).
             note = (f"its joints are the {other.name}'s, its {ROBOT_DESCRIPTION_TOPIC} the "
                     f"{arm.name}'s: the stages read it with --robot {other.name} (or the "
                     "arm's URDF)")  # fmt: skip
