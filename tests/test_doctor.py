@@ -240,3 +240,17 @@ def test_another_tools_metadata_is_not_judged(tmp_path: Path) -> None:
             "rosbag2", {"serialized_metadata": "rosbag2_bagfile_information:\n  version: 8\n"}
         )
     assert doctor(path).clean, doctor(path).problems
+
+
+def test_a_file_that_is_no_mcap_is_exit_2_and_a_damaged_mcap_a_problem(tmp_path: Path) -> None:
+    """``doctor notes.txt`` is refused as no MCAP (exit 2, as every stage refuses it; it
+    had been "1 problem", exit 1); an empty or overwritten ``.mcap`` is a damaged one,
+    a problem (exit 1)."""
+    from labanrec.cli import main
+
+    notes = tmp_path / "notes.txt"
+    notes.write_text("hello\n")
+    assert main(["doctor", str(notes)]) == 2
+    empty = tmp_path / "take.mcap"
+    empty.write_bytes(b"")
+    assert main(["doctor", str(empty)]) == 1

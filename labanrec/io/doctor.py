@@ -92,8 +92,10 @@ def _has_magic(path: Path, report: DoctorReport) -> bool:
         # (exit 2; the CLI names the labanrec import that reads it).
         from labanrec.io.importers import importable_format  # lazy: rosbags, h5py
 
-        if importable_format(path) is not None:
+        if importable_format(path) is not None or path.suffix.lower() != ".mcap":
+            # Nor is any other file not named .mcap (notes.txt had been "1 problem").
             raise NotMcapError("not an MCAP file (wrong magic bytes)", path=path)
+        # Named .mcap: a damaged or unfinished one, a problem doctor reports (exit 1).
         report.problems.append("not an MCAP file: wrong magic bytes at the start")
         return False
     with open(path, "rb") as stream:
