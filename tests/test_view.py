@@ -373,3 +373,17 @@ def test_web_viewer_is_served_until_ctrl_c(tmp_path: Path) -> None:
     finally:
         served.kill()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_bag_folder_is_refused_naming_its_import(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``view BAG`` (a rosbag2 folder) is refused as the other stages refuse it, naming
+    the import that reads it (it had been 'no such file')."""
+    bag = tmp_path / "bag"
+    assert main(["export", str(RECORDINGS / "shy.mcap"), "--to", "rosbag2", "-o", str(bag)]) == 0
+    capsys.readouterr()
+    assert main(["view", str(bag), "--save", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert "is a folder, not an MCAP file" in err and "labanrec import" in err, err
+    assert not (tmp_path / "x.rrd").exists()

@@ -546,8 +546,11 @@ def view(paths: Sequence[str | Path], *, save: str | Path | None = None, spawn: 
             raise InputError("a Rerun recording is written as .rrd: name it so", path=target)
         mcapfile.check_output_path(target, force, what="a Rerun recording")
     for path in files:
-        if not path.is_file():
+        if not path.exists():
             raise InputError("no such file", path=path)
+        # A folder (a rosbag2 bag) is refused as the other stages refuse it, naming the
+        # import that reads it (it had been "no such file").
+        mcapfile.summary(path)
     names = _entity_names(files)
     topics = {path: _topics(path) for path in files}
     arms = {path: arm_of_file(path, topic=topic, arm=arm) for path in files}
