@@ -27,7 +27,7 @@ larger than this cannot be given to ``ros2 action send_goal`` as ``"$(cat FILE)"
     "--output",
     type=click.Path(path_type=Path),
     help="MCAP to write, or a folder (one file per demonstration with --episode all). "
-    "Default: SRC's stem + .mcap beside it.",
+    "Default: SRC's stem + .mcap beside it (.imported.mcap for an MCAP source).",
 )
 @click.option(
     "--format",
