@@ -551,3 +551,25 @@ def test_a_free_retiming_at_the_fewest_waypoints_names_no_fewer(tmp_path: Path) 
     assert ran.returncode == 0, ran.stderr
     assert "even at 3, the fewest --waypoints" in ran.stdout, ran.stdout
     assert "fewer --waypoints" not in ran.stdout
+
+
+def test_a_time_pace_beyond_the_limits_names_a_duration_that_passes(tmp_path: Path) -> None:
+    """Shy as a bare 100 Hz log with 0.5 mrad of noise: the Sudden pace is beyond the limits
+    on its path; the refusal names the --duration that times it as fast as they allow,
+    which --time cannot take (it had named only what the movements' proportions need),
+    and that --duration retimes it."""
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
+    t = (batch.stamps_ns - batch.stamps_ns[0]) / 1e9
+    grid = np.arange(0.0, t[-1], 0.01)
+    q = np.stack([np.interp(grid, t, batch.position[:, j]) for j in range(7)], axis=1)
+    q += np.random.default_rng(1).normal(0.0, 5e-4, q.shape)
+    noisy = tmp_path / "noisy.mcap"
+    with mcapfile.RecordingWriter(noisy) as writer:
+        writer.write_joint_states("/joint_states", np.round(grid * 1e9).astype(np.int64),
+                                  robot.JOINT_NAMES[:7], q)  # fmt: skip
+    with pytest.raises(InfeasibleRequest, match="instead of --time") as refused:
+        retime(noisy, tmp_path / "no.mcap", RetimeRequest(time=Time.SUDDEN))
+    named = float(str(refused.value).split("--duration ")[1].split()[0])
+    assert named == pytest.approx(refused.value.shortest_s)
+    result = retime(noisy, tmp_path / "fast.mcap", RetimeRequest(duration_s=named))
+    assert abs(result.time_s[-1] - named) <= 2e-3

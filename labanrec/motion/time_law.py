@@ -1555,6 +1555,13 @@ def _retimed(
                     said = (f"; keeping the movements' proportions, --speed {largest:.3f} "
                             f"is feasible (it asks {asks:.3f} s of them, met within "
                             f"{DURATION_TOLERANCE - 1:.0%}), {refused:.3f} is not")  # fmt: skip
+            if request.time is not None and not request.movements:
+                # --time takes no duration: the fix is the --duration that times the
+                # path as fast as the limits allow (the kept proportions' figure alone had
+                # named nothing a --time request can use).
+                said += (f"; the {request.time.value} pace is beyond the limits on this "
+                         f"path: --duration {shortest:.3f} instead of --time times it as "
+                         "fast as they allow")  # fmt: skip
             hint += said
         if request.duration_s is not None and asked >= shortest:
             # Longer than the shortest, and still not met: the time law of some movement
