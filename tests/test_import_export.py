@@ -1565,3 +1565,19 @@ def test_the_commands_named_after_a_success_quote_their_paths(tmp_path: Path) ->
     goal = tmp_path / "my goal.yaml"
     ran = run("export", str(take), "--to", "ros2-trajectory", "-o", str(goal))
     assert ran.returncode == 0 and f'"$(cat {shlex.quote(str(goal))})"' in ran.stdout, ran.stdout
+
+
+def test_an_export_of_a_log_in_degrees_names_the_import_that_converts_it(
+    tmp_path: Path,
+) -> None:
+    """Shy's joints logged in degrees: the export's refusal (exit 1) names the import with
+    --degrees, as annotate's does (it had said only that joint 4 leaves its limits)."""
+    from .incli import run
+
+    _, batch = mcapfile.read_joint_states(SHY)
+    degrees = tmp_path / "deg.mcap"
+    with mcapfile.RecordingWriter(degrees) as writer:
+        writer.write_joint_states("/joint_states", batch.stamps_ns, batch.names[:7],
+                                  np.degrees(batch.position[:, :7]))  # fmt: skip
+    ran = run("export", str(degrees), "--to", "csv", "-o", str(tmp_path / "deg.csv"))
+    assert ran.returncode == 1 and f"labanrec import {degrees} --degrees" in ran.stderr

@@ -31,6 +31,7 @@ import contextlib
 import io
 import os
 import secrets
+import shlex
 import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -47,7 +48,7 @@ from scipy.interpolate import CubicSpline
 from labanrec.errors import CheckFailed, InputError, OutputExistsError
 from labanrec.io import mcapfile
 from labanrec.io.recording import Recording, read_recording
-from labanrec.io.trajectory import stamp_order
+from labanrec.io.trajectory import looks_like_degrees, stamp_order
 from labanrec.robot.arm import Arm
 from labanrec.robot.limits import JointLimits
 
@@ -212,8 +213,11 @@ def limit_ratios(samples: Samples, path: Path, limits: JointLimits) -> dict[str,
     high = (q - lim.q_max_rad) / (lim.q_max_rad - lim.q_min_rad)
     if np.any(low > 0) or np.any(high > 0):
         k = int(np.argmax(np.max(np.maximum(low, high), axis=0)))
+        degrees = (f" (its positions look like degrees: labanrec import "
+                   f"{shlex.quote(str(path))} --degrees converts them)"
+                   if looks_like_degrees(samples.q_rad) else "")  # fmt: skip
         raise CheckFailed(f"joint {k + 1} leaves its position limits "
-                          f"[{lim.q_min_rad[k]}, {lim.q_max_rad[k]}]; not exported",
+                          f"[{lim.q_min_rad[k]}, {lim.q_max_rad[k]}]; not exported{degrees}",
                           path=path)  # fmt: skip
     shares = {}
     for name, values, limit in (("velocity", v, lim.dq_max_rad_s),
