@@ -1190,7 +1190,7 @@ def test_format_option_overrides_detection(tmp_path: Path, log: dict[str, Any],
     csv = _csv(tmp_path / "ok.csv", [[k * 0.01, *map(float, log["q"][k])] for k in range(20)])
     capsys.readouterr()
     assert main(["import", str(csv), "--format", "npz", "-o", str(tmp_path / "a.mcap")]) == 2
-    assert "cannot read as npz" in capsys.readouterr().err
+    assert "reads as csv, not npz" in capsys.readouterr().err
     assert main(["import", str(csv), "--format", "csv", "-o", str(tmp_path / "a.mcap")]) == 0
 
 
@@ -1581,3 +1581,23 @@ def test_an_export_of_a_log_in_degrees_names_the_import_that_converts_it(
                                   np.degrees(batch.position[:, :7]))  # fmt: skip
     ran = run("export", str(degrees), "--to", "csv", "-o", str(tmp_path / "deg.csv"))
     assert ran.returncode == 1 and f"labanrec import {degrees} --degrees" in ran.stderr
+
+
+def test_a_format_the_content_is_not_is_refused_naming_what_it_reads_as(
+    tmp_path: Path,
+) -> None:
+    """``import shy.csv --format npz`` (or rosbag1, mcap) is refused naming the format its
+    content reads as (the named format's reader had answered: numpy's allow_pickle advice,
+    'Expected metadata file ...', an import of the file from inside import)."""
+    from .incli import run
+
+    table = tmp_path / "shy.csv"
+    assert run("export", str(SHY), "--to", "csv", "-o", str(table)).returncode == 0
+    for fmt in ("npz", "rosbag1", "mcap", "tsv"):
+        ran = run("import", str(table), "--format", fmt, "-o", str(tmp_path / f"{fmt}.mcap"))
+        assert ran.returncode == 2, ran.stderr
+        assert f"reads as csv, not {fmt}: leave --format out" in ran.stderr, ran.stderr
+    assert (
+        run("import", str(table), "--format", "csv", "-o", str(tmp_path / "ok.mcap")).returncode
+        == 0
+    )

@@ -1556,6 +1556,16 @@ def read_source(path: str | Path, options: ImportOptions = ImportOptions()) -> I
     if fmt not in IMPORT_FORMATS:
         raise InputError(f"unknown format {fmt!r}; choose one of: {', '.join(IMPORT_FORMATS)}",
                          path=path)  # fmt: skip
+    if options.format is not None:
+        try:
+            found: str | None = detect_format(path)
+        except InputError:
+            found = None  # content no reader knows: the named format's reader says why
+        if found is not None and found != fmt:
+            # A --format its content is not (a CSV as npz) had been read by that format's
+            # reader, whose error named numpy's allow_pickle or a missing metadata.yaml.
+            raise InputError(f"reads as {found}, not {fmt}: leave --format out (or give "
+                             f"--format {found})", path=path)  # fmt: skip
     if options.episode is not None and fmt != "hdf5":
         raise InputError(f"--episode is for HDF5 demonstrations, not {fmt}", path=path)
     if fmt in ("rosbag2", "rosbag1", "mcap"):  # each message carries its stamps
