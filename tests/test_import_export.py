@@ -1601,3 +1601,16 @@ def test_a_format_the_content_is_not_is_refused_naming_what_it_reads_as(
         run("import", str(table), "--format", "csv", "-o", str(tmp_path / "ok.mcap")).returncode
         == 0
     )
+
+
+def test_an_export_too_sparse_for_its_motion_says_how_far_it_passes(tmp_path: Path) -> None:
+    """``--rate 0.01`` exports shy's start and end only: exit 0 still, with a note of how
+    far the trajectory through them passes from the recorded joints (it had been unsaid);
+    the default 10 Hz goal follows them within the note's 10 mrad."""
+    from .incli import run
+
+    ran = run("export", str(SHY), "--to", "csv", "--rate", "0.01", "-o", str(tmp_path / "a.csv"))
+    assert ran.returncode == 0 and "2 points" in ran.stdout
+    assert "mrad from the recorded joints; a denser --rate follows them" in ran.stdout
+    ran = run("export", str(SHY), "--to", "ros2-trajectory", "-o", str(tmp_path / "g.yaml"))
+    assert ran.returncode == 0 and "mrad from the recorded" not in ran.stdout, ran.stdout

@@ -98,6 +98,9 @@ class ExportResult:
     points: int
     duration_s: float
     limit_ratios: dict[str, float]
+    deviation_rad: float = 0.0
+    """How far the spline through the exported points passes from the recorded samples
+    (the largest joint difference, rad): 0 for the recording's own samples."""
 
 
 def _recorded_velocity(recording: Recording) -> FloatArray | None:
@@ -453,4 +456,10 @@ def export_recording(
         write_trajectory(samples, output, force=force)
     else:
         write_bag(samples, output, storage)
-    return ExportResult(output, fmt, len(samples.time_s), float(samples.time_s[-1]), ratios)
+    deviation = 0.0
+    if rate_hz is not None and len(samples.time_s) >= 2:
+        traj = recording.trajectory
+        through = CubicSpline(samples.time_s, samples.q_rad, axis=0)(traj.time_s)
+        deviation = float(np.max(np.abs(through - traj.q_rad)))
+    return ExportResult(output, fmt, len(samples.time_s), float(samples.time_s[-1]), ratios,
+                        deviation)  # fmt: skip
