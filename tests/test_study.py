@@ -590,3 +590,20 @@ def test_an_item_few_answered_or_a_stimulus_only_labelled_does_not_empty_the_ano
     (warmth,) = result.anovas
     assert (warmth.participants, warmth.dropped, warmth.df_effect) == (5, 0, 2)
     assert math.isfinite(warmth.f) and warmth.note == "d: no value of this measure, left out"
+
+
+def test_a_vad_measure_too_few_have_is_left_out_and_the_rest_compared(
+    answers: Answers, tmp_path: Path
+) -> None:
+    """A lexicon of four words values shy for one participant only: the VAD measures are
+    left out, said in the report, and the questionnaires still compared (the whole run had
+    been refused, exit 2, nothing written)."""
+    path = tmp_path / "four.csv"
+    path.write_text("word,valence,arousal,dominance\ncautious,0.4,0.3,0.5\nsad,0.1,0.2,0.3\n"
+                    "angry,0.1,0.9,0.8\nhappy,0.9,0.7,0.6\n")  # fmt: skip
+    found = analyze(answers, load_lexicon(path))
+    assert [w.split(":")[0] for w in found.left_out] == ["VAD valence", "VAD arousal",
+                                                          "VAD dominance"]  # fmt: skip
+    assert all(w.endswith(": left out") for w in found.left_out)
+    assert found.anovas and not {"valence", "arousal", "dominance"} & set(found.measures)
+    assert not found.values["measure"].isin(["valence", "arousal", "dominance"]).any()

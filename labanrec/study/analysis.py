@@ -108,6 +108,8 @@ class StudyResult:
         pairs: Tukey HSD pairs, per measure.
         coverage: The lexicon's coverage of the labels (None without a lexicon).
         lexicon: The lexicon's file, or None.
+        left_out: Why each VAD measure too few participants have a value of for every
+            stimulus was left out (a lexicon that values few of the labels), in order.
     """
 
     answers: Answers
@@ -118,6 +120,7 @@ class StudyResult:
     pairs: Mapping[str, tuple[Pair, ...]]
     coverage: Coverage | None
     lexicon: Path | None
+    left_out: tuple[str, ...] = ()
 
     @property
     def measures(self) -> list[str]:
@@ -288,7 +291,7 @@ def analyze(answers: Answers, lexicon: Lexicon | None = None) -> StudyResult:
             )
             values = pd.concat([values, melted], ignore_index=True)
     values = values.astype({"value": float})
-    anovas, pairs = [], {}
+    anovas, pairs, left_out = [], {}, []
     for measure in dict.fromkeys(values["measure"]):
         subset = values[values["measure"] == measure]
         # A stimulus no one has a value of this measure for (only labelled, say) is left
@@ -299,6 +302,12 @@ def analyze(answers: Answers, lexicon: Lexicon | None = None) -> StudyResult:
         if absent:
             what = f"{', '.join(absent)}: no value of this measure, left out"
             anova = replace(anova, note=f"{what}; {anova.note}" if anova.note else what)
+        if anova.participants < 2 and measure in AXES:
+            # A lexicon that values few of the labels: that measure is left out, said, and
+            # the questionnaires' are still compared (the whole run had been refused).
+            left_out.append(_too_few(answers, str(measure), subset, stimuli) + ": left out")
+            values = values[values["measure"] != measure]
+            continue
         if anova.participants < 2:
             raise InputError(_too_few(answers, str(measure), subset, stimuli), path=answers.path)
         anovas.append(anova)
@@ -312,6 +321,7 @@ def analyze(answers: Answers, lexicon: Lexicon | None = None) -> StudyResult:
         pairs,
         coverage,
         None if lexicon is None else lexicon.path,
+        tuple(left_out),
     )
 
 

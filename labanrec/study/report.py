@@ -107,6 +107,7 @@ def markdown(result: StudyResult, figures: Sequence[str] = ()) -> str:
         ],
     )
     notes = [f"- {measure_title(a.measure)}: {a.note}" for a in result.anovas if a.note]
+    notes += [f"- {why}" for why in result.left_out]
     if notes:
         out += ["", *notes]
     out += ["", f"## Tukey HSD: the pairs that differ (p < {SIGNIFICANCE})", ""]
@@ -240,6 +241,7 @@ def write_outputs(result: StudyResult, folder: str | Path, *, force: bool = Fals
 def summary_lines(result: StudyResult) -> list[str]:
     """A few lines for the terminal: each ANOVA and its significant pairs."""
     lines = [f"{banner(result)}"] if result.answers.simulated else []
+    lines += [f"note: {why}" for why in result.left_out]
     for a in result.anovas:
         sig = [p for p in result.pairs.get(a.measure, ()) if p.significant]
         lines.append(
