@@ -296,8 +296,7 @@ def resolve_arm(
                            recorded)  # fmt: skip
     except InputError as exc:
         named = _arm_by_names(path, topic, channels)
-        differs = "" if named is None else chain_difference(description, named,
-                                                            kinematics(named))  # fmt: skip
+        differs = "" if named is None else chain_difference(description, kinematics(named))
         if named is not None and not differs:
             return as_recorded(named, recorded)
         if named is not None:  # another arm with the built-in's joint names: not that one

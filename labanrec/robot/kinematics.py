@@ -454,9 +454,9 @@ CHAIN_TOLERANCE_RAD = 1e-4
 """How far it may be turned from it (rad)."""
 
 
-def chain_difference(urdf_text: str, arm: Arm, ref: ArmKinematics) -> str:
-    """How the chain a URDF (``urdf_text``) gives ``arm``'s joints differs from ``ref``'s
-    (``arm``'s own kinematics), or "" where it does not: each joint's type, its placement
+def chain_difference(urdf_text: str, ref: ArmKinematics) -> str:
+    """How the chain a URDF (``urdf_text``) gives the joints of ``ref``'s arm differs from
+    ``ref``'s (that arm's own kinematics), or "" where it does not: each joint's type, its placement
     on the one before it (the first joint's mounting aside: the root the positions are
     reported in may differ), and the end-effector frame's on the last joint where the URDF
     has that frame. A description that names a built-in arm's joints but cannot be read
@@ -468,7 +468,7 @@ def chain_difference(urdf_text: str, arm: Arm, ref: ArmKinematics) -> str:
         model = pin.buildModelFromXML(urdf_text)
     except (RuntimeError, ValueError) as exc:
         return f"Pinocchio cannot build it: {str(exc).strip().splitlines()[0]}"
-    theirs, ours = model, ref.model
+    theirs, ours, arm = model, ref.model, ref.arm
     for k, name in enumerate(arm.joint_names):
         if not theirs.existJointName(name):
             return f"it has no joint {name}"
