@@ -65,10 +65,10 @@ class Movement:
         label: E.g. "A->B" or "1".
         via: Indices of the interior waypoints (sub-movement boundaries).
         retreats: The retreats in the movement.
-        motion_start: Where the end effector leaves its rest (the first sample above the
-            stop speed; ``start`` is a centimetre on, see :data:`ARRIVAL_RADIUS_M`), or -1
-            for ``start``.
-        motion_end: Where it comes to rest (the last sample above the stop speed), or -1
+        motion_start: Where the end effector leaves its rest (the last sample at or under
+            the stop speed before ``start``, which is a centimetre on: see
+            :data:`ARRIVAL_RADIUS_M`), or -1 for ``start``.
+        motion_end: Where it comes to rest (the first such sample after ``end``), or -1
             for ``end``. The retimer times a movement from rest to rest, so from
             ``motion_start`` to ``motion_end``: timed from ``start``, a retimed file's
             first and last centimetre would creep at the rest's pace, and each retime of
