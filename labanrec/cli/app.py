@@ -521,7 +521,8 @@ def retime(
             click.echo(
                 f"  movement {segment.index}{label}: "
                 f"{segment.src_end_s - segment.src_start_s:.2f} s -> {segment.duration_s:.2f} s "
-                f"({segment.flow}, {len(segment.waypoint_params) + 2} waypoints)"
+                f"from rest to rest ({segment.flow}, {len(segment.waypoint_params) + 2} "
+                "waypoints)"
             )
     _note_what_it_reads(target, flow_asked=flow is not None, time_asked=request.time is not None,
                         waypoints=request.waypoints)  # fmt: skip
