@@ -573,3 +573,46 @@ def test_a_time_pace_beyond_the_limits_names_a_duration_that_passes(tmp_path: Pa
     assert named == pytest.approx(refused.value.shortest_s)
     result = retime(noisy, tmp_path / "fast.mcap", RetimeRequest(duration_s=named))
     assert abs(result.time_s[-1] - named) <= 2e-3
+
+
+def test_fast_movements_squeezed_by_a_duration_stay_apart(tmp_path: Path) -> None:
+    """Shy's configurations as a bare 50 Hz log: 30 s still, then three minimum-jerk moves
+    between them, the last two 1 s apart. At --duration 10 each move runs at about 1 m/s;
+    a 0.36 s rest between two of them, still to the millimetre, did not read as a stop
+    once annotate low-passes the speed, and the two read as one (Space Indirect, exit 0,
+    unsaid). The rests' floors are now doubled until the fastest plan keeps them apart."""
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
+    keys = [batch.position[i, :7] for i in (300, 3500, 7000, 10500)]
+    rate = 50.0
+    ramp = lambda n: (lambda s: 10 * s**3 - 15 * s**4 + 6 * s**5)(np.arange(1, n + 1) / n)  # noqa: E731
+    parts, now = [np.repeat(keys[0][None], int(30 * rate), axis=0)], keys[0]
+    for goal, move_s, rest_s in ((keys[1], 2.0, 60.0), (keys[2], 2.0, 1.0), (keys[3], 3.0, 40.0)):
+        parts.append(now + ramp(int(move_s * rate))[:, None] * (goal - now))
+        parts.append(np.repeat(goal[None], int(rest_s * rate), axis=0))
+        now = goal
+    q = np.concatenate(parts)
+    source = tmp_path / "moves.mcap"
+    stamps_ns = np.round(np.arange(len(q)) / rate * 1e9).astype(np.int64)
+    with mcapfile.RecordingWriter(source) as writer:
+        writer.write_joint_states("/joint_states", stamps_ns, robot.JOINT_NAMES[:7], q)
+    assert len(annotate(source).movements) == 3
+    out = tmp_path / "squeezed.mcap"
+    retime(source, out, RetimeRequest(duration_s=10.0))
+    report = annotate(out)
+    assert len(report.movements) == 3 and report.labels["space"].value == "direct"
+
+
+def test_a_duration_under_the_shortest_is_refused_not_met_longer(tmp_path: Path) -> None:
+    """Shy's shortest feasible duration, and 3 ms under it: the first is met, the second
+    refused naming it (a --duration up to 8 ms under had been met at the shortest, exit 0,
+    unsaid: a period a segment of rounding let it through)."""
+    with pytest.raises(InfeasibleRequest) as refused:
+        retime(RECORDINGS / "shy.mcap", tmp_path / "a.mcap", RetimeRequest(duration_s=1.0))
+    shortest = refused.value.shortest_s
+    with pytest.raises(InfeasibleRequest, match=f"shortest feasible duration is {shortest:.3f}"):
+        retime(RECORDINGS / "shy.mcap", tmp_path / "b.mcap",
+               RetimeRequest(duration_s=shortest - 0.003))  # fmt: skip
+    result = retime(
+        RECORDINGS / "shy.mcap", tmp_path / "c.mcap", RetimeRequest(duration_s=shortest)
+    )
+    assert abs(result.time_s[-1] - shortest) <= 1.5e-3

@@ -72,7 +72,7 @@ from labanrec.io.trajectory import (
     clamp_to_position_limits,
 )
 from labanrec.laban import descriptors as D
-from labanrec.laban.segmentation import segment
+from labanrec.laban.segmentation import segment, stop_speed
 from labanrec.laban.thresholds import DEFAULT_THRESHOLDS
 from labanrec.laban.vocabulary import Flow, Time
 from labanrec.motion.ruckig_calls import calculate
@@ -280,6 +280,63 @@ STOP_REST_S = 1.2 * DEFAULT_THRESHOLDS.stop_min_duration_s
 with a fifth more (a shorter rest, where a --duration squeezed it, joined the movements
 on each side into one: an imported shy read as 2 movements, or 1, Indirect and
 Retreating)."""
+
+
+STILL_REST_PATH_M = 0.02
+"""A rest whose recorded end-effector path is at most this (the settling at a stop, a few
+millimetres) is one whose floor is doubled until it reads as a stop (see
+:func:`_rests_not_stops`)."""
+
+STOP_REST_DOUBLINGS = 3
+"""How many times the rests between stop-split movements are doubled, at most, where the
+retimed motion still reads as fewer movements than its source (see :func:`_retimed`)."""
+
+
+def _rests_kept_apart(src: _SourcePath, segments: list[Segment], finger: FloatArray,
+                      source: JointTrajectory) -> list[Segment]:  # fmt: skip
+    """``segments`` with the floor (``min_s``) of each rest between movements that does not
+    read as a stop in the fastest plan (every segment at its shortest) doubled, as often as
+    it takes (at most :data:`STOP_REST_DOUBLINGS` times): the floors every request then
+    keeps, so that the shortest duration a refusal names is one a --duration of it meets."""
+    for _ in range(STOP_REST_DOUBLINGS):
+        fastest = _build(src, [replace(s, duration_s=0.0) for s in segments], finger)
+        unread = _rests_not_stops(source, fastest)
+        if not unread:
+            break
+        segments = _floors_doubled(segments, unread)
+    return segments
+
+
+def _floors_doubled(segments: list[Segment], rests: set[float]) -> list[Segment]:
+    """``segments`` with the floor of each rest that starts at a source time in ``rests``
+    doubled."""
+    return [replace(s, min_s=2.0 * s.min_s) if s.kind == "rest" and s.src_start_s in rests
+            else s for s in segments]  # fmt: skip
+
+
+def _rests_not_stops(source: JointTrajectory, result: RetimedTrajectory) -> set[float]:
+    """The source start times of the rests with a floor (between movements found between
+    stops) in which annotate finds no stop in the retimed motion: its end effector's
+    low-passed speed under the stop speed for ``stop_min_duration_s`` (a 0.36 s rest, still
+    to the millimetre, between two 1 m/s movements had not: they read as one)."""
+    th = DEFAULT_THRESHOLDS
+    out = replace(source, time_s=result.time_s, q_rad=result.q_rad,
+                  finger_m=np.zeros((len(result.time_s), 0)), gaps_s=())  # fmt: skip
+    kin = D.kinematics(out)
+    limit = stop_speed(kin, th)
+    still = kin.rest_speed_m_s <= limit
+    unread, start_s = set(), 0.0
+    for seg in result.segments:
+        end_s = start_s + seg.duration_s
+        # A rest whose bridge carries the arm a long way (the log's slow motion between
+        # movements) is a joint-space move, which no longer floor makes a stop.
+        if seg.kind == "rest" and seg.min_s > 0 and seg.source_path_m <= STILL_REST_PATH_M:
+            inside = still[(kin.time_s >= start_s) & (kin.time_s <= end_s)]
+            runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], inside, [0]]))))[::2]
+            if not len(runs) or runs.max() * kin.dt_s < th.stop_min_duration_s:
+                unread.add(seg.src_start_s)
+        start_s = end_s
+    return unread
 
 
 @dataclass(frozen=True)
@@ -1484,7 +1541,8 @@ def _retimed(
         if trajectory.finger_m.shape[1] == len(held)
         else held
     )
-    try:
+
+    def built(segments: list[Segment]) -> tuple[list[Segment], RetimedTrajectory]:
         if request.duration_s is not None:
             segments = _allocate(src, segments, request.duration_s)
         for seg in segments:  # before any is planned: it is the request that is that slow
@@ -1498,6 +1556,19 @@ def _retimed(
             # Movements that came out slower than their share (slowed into the limits):
             # their rests take the difference up, and the duration is met.
             result = _build(src, retaken, finger, progress)
+        return segments, result
+
+    try:
+        if by_stops:
+            # A rest between fast movements can be under the speed annotate counts as
+            # stopped for STOP_REST_S and still not read as a stop once its low-passed
+            # speed is looked at (a --duration 10 fused two 1 m/s movements).
+            segments = _rests_kept_apart(src, segments, finger, trajectory)
+        segments, result = built(segments)
+        for _ in range(STOP_REST_DOUBLINGS if by_stops else 0):
+            if not (unread := _rests_not_stops(trajectory, result)):
+                break
+            segments, result = built(_floors_doubled(segments, unread))
     except InputError as exc:  # a path no timing keeps inside the limits: name the file
         if exc.path is not None:
             raise
@@ -1514,14 +1585,19 @@ def _retimed(
     if request.duration_s is not None:
         asked = request.duration_s
     done = sum(s.duration_s for s in result.segments if s.changed)
-    # A --duration is shared out exactly (each segment a whole number of control periods):
-    # met to a period a segment, never silently longer. A --time or --speed keeps the
-    # movements' proportions, met within DURATION_TOLERANCE.
+    # A --duration is shared out exactly (each segment a whole number of control periods)
+    # and its rests take up what the movements' time laws miss it by: met to a period a
+    # segment, never silently longer, and never under the shortest feasible duration (a
+    # --duration 8 ms under the shortest had been met at the shortest, exit 0). A --time
+    # or --speed keeps the movements' proportions, met within DURATION_TOLERANCE.
     periods_s = (sum(s.changed for s in result.segments) + 1) / CONTROL_RATE_HZ
     allowed = asked + periods_s if request.duration_s is not None else (
         DURATION_TOLERANCE * asked + 2.0 / CONTROL_RATE_HZ
     )  # fmt: skip
-    if timed and done > allowed:
+    fastest_s = sum(s.fastest_s for s in result.segments
+                    if s.changed or not request.movements)  # fmt: skip
+    under = request.duration_s is not None and asked < _up_to_ms(fastest_s)
+    if timed and (done > allowed or under):
         planned = {(s.kind, s.index, s.src_start_s): s.duration_s for s in segments if s.changed}
         stretch = max(
             s.fastest_s / max(planned[(s.kind, s.index, s.src_start_s)], 1e-9)
