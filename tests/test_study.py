@@ -19,6 +19,7 @@ from labanrec.errors import InputError
 from labanrec.study.analysis import StudyResult, analyze
 from labanrec.study.answers import Answers, read_answers, reliability, scores
 from labanrec.study.lexicon import Lexicon, load_lexicon, normalise
+from labanrec.study.report import write_outputs
 from labanrec.study.simulate import STIMULI, SimulationConfig, simulate
 
 
@@ -604,6 +605,8 @@ def test_a_vad_measure_too_few_have_is_left_out_and_the_rest_compared(
     found = analyze(answers, load_lexicon(path))
     assert [w.split(":")[0] for w in found.left_out] == ["VAD valence", "VAD arousal",
                                                           "VAD dominance"]  # fmt: skip
-    assert all(w.endswith(": left out") for w in found.left_out)
+    assert all(w.endswith(": left out of the comparison") for w in found.left_out)
     assert found.anovas and not {"valence", "arousal", "dominance"} & set(found.measures)
-    assert not found.values["measure"].isin(["valence", "arousal", "dominance"]).any()
+    # What the lexicon valued is still shown (vad.csv, vad.png).
+    written = {p.name for p in write_outputs(found, tmp_path / "out")}
+    assert {"vad.csv", "vad.png"} <= written

@@ -305,8 +305,9 @@ def analyze(answers: Answers, lexicon: Lexicon | None = None) -> StudyResult:
         if anova.participants < 2 and measure in AXES:
             # A lexicon that values few of the labels: that measure is left out, said, and
             # the questionnaires' are still compared (the whole run had been refused).
-            left_out.append(_too_few(answers, str(measure), subset, stimuli) + ": left out")
-            values = values[values["measure"] != measure]
+            # Its values stay (vad.csv and vad.png show what the lexicon valued).
+            left_out.append(_too_few(answers, str(measure), subset, stimuli)
+                            + ": left out of the comparison")  # fmt: skip
             continue
         if anova.participants < 2:
             raise InputError(_too_few(answers, str(measure), subset, stimuli), path=answers.path)
