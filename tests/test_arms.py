@@ -276,6 +276,11 @@ def test_a_users_urdf_with_relative_meshes_is_read_back_as_its_own_arm(tmp_path:
     own = load_arm(urdf)
     np.testing.assert_allclose(kinematics(read.arm).ee_position(q[100]),
                                kinematics(own).ee_position(q[100]), atol=1e-9)  # fmt: skip
+    urdf.write_text(urdf.read_text() + "<!-- edited -->\n")
+    with pytest.raises(InputError, match=f"the URDF it was made from, {urdf.resolve()}, has "
+                                         "changed since; .*not the xarm7"):  # fmt: skip
+        read_recording(out)
     shutil.move(folder, tmp_path / "moved")
-    with pytest.raises(InputError, match=r"not the xarm7 \(joint4 sits 50.0 mm.*--robot"):
+    with pytest.raises(InputError, match=r"is not there; .*not the xarm7 \(joint4 sits 50.0 mm"
+                                         r".*--robot"):  # fmt: skip
         read_recording(out)

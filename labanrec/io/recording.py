@@ -299,13 +299,40 @@ def resolve_arm(
         differs = "" if named is None else chain_difference(description, kinematics(named))
         if named is not None and not differs:
             return as_recorded(named, recorded)
+        gone = _urdf_gone(description, metadata)  # a moved or edited URDF: said
         if named is not None:  # another arm with the built-in's joint names: not that one
             raise InputError(
-                f"{ROBOT_DESCRIPTION_TOPIC}: {exc.message}; its joints are named as the "
+                f"{ROBOT_DESCRIPTION_TOPIC}: {exc.message}{gone}; its joints are named as the "
                 f"{named.name}'s, but it is not the {named.name} ({differs}): give --robot "
                 "with the arm's URDF", path=path) from None  # fmt: skip
-        raise InputError(f"{ROBOT_DESCRIPTION_TOPIC}: {exc.message} (give --robot to choose "
-                         "the arm)", path=path) from None  # fmt: skip
+        raise InputError(f"{ROBOT_DESCRIPTION_TOPIC}: {exc.message}{gone} (give --robot to "
+                         "choose the arm)", path=path) from None  # fmt: skip
+
+
+def _urdfs_named(metadata: Mapping[str, Mapping[str, object]] | None) -> list[Path]:
+    """The URDF files a file's records say it was made from (absolute paths)."""
+    if not metadata:
+        return []
+    session = metadata.get(SESSION_METADATA) or {}
+    robot = session.get("robot") if isinstance(session, Mapping) else None
+    named = [robot.get("urdf") if isinstance(robot, Mapping) else None,
+             (metadata.get(IMPORT_METADATA) or {}).get("urdf")]  # fmt: skip
+    return [
+        Path(n)
+        for n in named
+        if isinstance(n, str) and n.endswith((".urdf", ".xml")) and Path(n).is_absolute()
+    ]
+
+
+def _urdf_gone(description: str, metadata: Mapping[str, Mapping[str, object]] | None) -> str:
+    """Where the URDF a file names is not its description's any more: "; the URDF it was
+    made from, PATH, is not there (or has changed since)", else ""."""
+    if _urdf_file_of(description, metadata) is not None:
+        return ""
+    for named in _urdfs_named(metadata):
+        state = "has changed since" if named.is_file() else "is not there"
+        return f"; the URDF it was made from, {named}, {state}"
+    return ""
 
 
 def _urdf_file_of(description: str, metadata: Mapping[str, Mapping[str, object]] | None
@@ -314,18 +341,9 @@ def _urdf_file_of(description: str, metadata: Mapping[str, Mapping[str, object]]
     (``labanrec.session``'s ``robot.urdf``, ``labanrec.import``'s ``urdf``: an absolute
     path) and it is still there with that very text, or None. Its folder is where the
     description's relative mesh paths lead (a user's URDF beside its meshes)."""
-    if not metadata:
-        return None
-    session = metadata.get(SESSION_METADATA) or {}
-    robot = session.get("robot") if isinstance(session, Mapping) else None
-    named = [robot.get("urdf") if isinstance(robot, Mapping) else None,
-             (metadata.get(IMPORT_METADATA) or {}).get("urdf")]  # fmt: skip
-    for name in named:
-        if not isinstance(name, str) or not name.endswith((".urdf", ".xml")):
-            continue
-        candidate = Path(name)
+    for candidate in _urdfs_named(metadata):
         try:
-            if (candidate.is_absolute() and candidate.is_file()
+            if (candidate.is_file()
                     and candidate.stat().st_size <= len(description.encode()) + 1
                     and candidate.read_text() == description):  # fmt: skip
                 return candidate
