@@ -458,3 +458,18 @@ def test_info_refuses_a_topic_the_file_lacks_and_names_joints_of_another_arm(
     assert "no topic /joint_state (its JointState topics: /joint_states)" in capsys.readouterr().err
     assert main(["info", shy, "--robot", "xarm7"]) == 0
     assert "its joints are not the xarm7's, they are the panda's" in capsys.readouterr().out
+
+
+def test_info_names_a_users_urdf_that_calls_its_robot_panda(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A user's URDF whose <robot name> is "panda" and whose joints are renamed: info of a
+    Panda take read with it says the joints are the built-in Panda's, not that URDF's (it
+    had said "not the panda's, they are the panda's")."""
+    from labanrec.robot.arms import builtin_arm
+
+    urdf = tmp_path / "renamed.urdf"
+    urdf.write_text(builtin_arm("panda").urdf_text.replace("panda_joint", "my_joint"))
+    assert main(["info", str(RECORDINGS / "shy.mcap"), "--robot", str(urdf)]) == 0
+    out = capsys.readouterr().out
+    assert "its joints are the built-in panda's, not those of renamed.urdf" in out, out

@@ -179,6 +179,11 @@ def recording_info(
             theirs = f", they are the {other.name}'s" if other is not None else ""
             note = (f"its joints are not the {arm.name}'s{theirs}: the stages refuse them "
                     f"as the {arm.name}'s")  # fmt: skip
+            if other is not None and other.name == arm.name and arm.urdf_path is not None:
+                # A user's URDF that names its robot as a built-in arm is named "panda" too.
+                note = (f"its joints are the built-in {other.name}'s, not those of "
+                        f"{arm.urdf_path.name} (whose robot is also named {arm.name}): the "
+                        "stages refuse them as that URDF's")  # fmt: skip
         elif other is not None and other.name != arm.name:
             # The description is another arm's: the stages refuse it (read_recording).
             note = (f"its joints are the {other.name}'s, its {ROBOT_DESCRIPTION_TOPIC} the "
