@@ -1611,6 +1611,11 @@ def test_an_export_too_sparse_for_its_motion_says_how_far_it_passes(tmp_path: Pa
 
     ran = run("export", str(SHY), "--to", "csv", "--rate", "0.01", "-o", str(tmp_path / "a.csv"))
     assert ran.returncode == 0 and "2 points" in ran.stdout
-    assert "mrad from the recorded joints; a denser --rate follows them" in ran.stdout
+    named = re.search(r"mrad from the recorded joints; --rate (\S+) follows them within 10 "
+                      r"mrad", ran.stdout)  # fmt: skip
+    assert named, ran.stdout
+    ran = run("export", str(SHY), "--to", "csv", "--rate", named.group(1), "-o",
+              str(tmp_path / "b.csv"))  # fmt: skip
+    assert ran.returncode == 0 and "mrad from the recorded" not in ran.stdout, ran.stdout
     ran = run("export", str(SHY), "--to", "ros2-trajectory", "-o", str(tmp_path / "g.yaml"))
     assert ran.returncode == 0 and "mrad from the recorded" not in ran.stdout, ran.stdout

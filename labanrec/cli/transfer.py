@@ -19,10 +19,6 @@ ARGUMENT_MAX_BYTES = 128 * 1024
 """Linux's limit on one command-line argument (MAX_ARG_STRLEN): a ros2-trajectory goal
 larger than this cannot be given to ``ros2 action send_goal`` as ``"$(cat FILE)"``."""
 
-EXPORT_DEVIATION_NOTE_RAD = 0.01
-"""An export whose points' spline passes further than this from the recorded joints
-(10 mrad: at the default 10 Hz a take stays within about 1.3) says so."""
-
 
 @click.command("import")
 @click.argument("src", type=click.Path(path_type=Path))
@@ -158,7 +154,7 @@ def export_command(
 ) -> None:
     """Export a recording's arm joints as CSV, npz, a ROS 2 JointTrajectory or a rosbag2 bag."""
     # lazy: start-up cost (--help must not load rosbags, scipy or Pinocchio)
-    from labanrec.io.exporters import export_recording
+    from labanrec.io.exporters import FOLLOW_TOLERANCE_RAD, export_recording
 
     arm = arm_from_options(robot, ee_frame, limits_file)
     result = export_recording(
@@ -169,11 +165,14 @@ def export_command(
         f"wrote {result.path}: {result.points} points over {result.duration_s:.3f} s "
         f"(peak share of the limits: {peaks})"
     )
-    if result.deviation_rad > EXPORT_DEVIATION_NOTE_RAD:
-        # A --rate too sparse for the motion had written a start and an end, unsaid.
-        click.echo(f"  note: the trajectory through its {result.points} points passes up to "
-                   f"{result.deviation_rad * 1000:.0f} mrad from the recorded joints; a "
-                   "denser --rate follows them")  # fmt: skip
+    if result.deviation_rad > FOLLOW_TOLERANCE_RAD:
+        denser = ("" if result.denser_rate_hz is None
+                  else f"; --rate {result.denser_rate_hz:g} follows them within "
+                  f"{FOLLOW_TOLERANCE_RAD * 1000:.0f} mrad")  # fmt: skip
+        click.echo(
+            f"  note: the trajectory through its {result.points} points passes up to "
+            f"{result.deviation_rad * 1000:.0f} mrad from the recorded joints{denser}"
+        )
     if fmt == "ros2-trajectory" and result.path.suffix.lower() in (".yaml", ".yml"):
         size = result.path.stat().st_size
         if size < ARGUMENT_MAX_BYTES:

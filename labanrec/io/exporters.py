@@ -101,6 +101,27 @@ class ExportResult:
     deviation_rad: float = 0.0
     """How far the spline through the exported points passes from the recorded samples
     (the largest joint difference, rad): 0 for the recording's own samples."""
+    denser_rate_hz: float | None = None
+    """Where that is more than :data:`FOLLOW_TOLERANCE_RAD`: the lowest of
+    :data:`DENSER_RATES_HZ` whose points follow the recording within it (None: none)."""
+
+
+FOLLOW_TOLERANCE_RAD = 0.01
+"""How far (rad, a joint) an export's points' spline may pass from the recorded joints
+before the export says so (10 mrad: at the default 10 Hz a take stays within about 1.3)."""
+
+DENSER_RATES_HZ = (1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
+"""The point rates a denser export is looked for among, above the one asked: for an export
+too sparse to follow its motion, and for one refused for its spline's overshoot
+(:func:`_export_fix`)."""
+
+
+def _deviation_rad(recording: Recording, samples: Samples) -> float:
+    """The largest joint difference between the spline through ``samples`` and the
+    recorded samples."""
+    traj = recording.trajectory
+    through = CubicSpline(samples.time_s, samples.q_rad, axis=0)(traj.time_s)
+    return float(np.max(np.abs(through - traj.q_rad)))
 
 
 def _recorded_velocity(recording: Recording) -> FloatArray | None:
@@ -166,8 +187,6 @@ def samples_of(recording: Recording, rate_hz: float | None = None) -> Samples:
 
 RETIME_HINT = "(retime it slower first: labanrec retime --speed)"
 """What a refusal of the exported points says, unless a denser export passes."""
-DENSER_RATES_HZ = (20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
-"""Point rates an export refused for its spline tries (:func:`_export_fix`)."""
 
 
 def _export_fix(recording: Recording, rate_hz: float | None) -> str:
@@ -456,10 +475,12 @@ def export_recording(
         write_trajectory(samples, output, force=force)
     else:
         write_bag(samples, output, storage)
-    deviation = 0.0
+    deviation, denser = 0.0, None
     if rate_hz is not None and len(samples.time_s) >= 2:
-        traj = recording.trajectory
-        through = CubicSpline(samples.time_s, samples.q_rad, axis=0)(traj.time_s)
-        deviation = float(np.max(np.abs(through - traj.q_rad)))
+        deviation = _deviation_rad(recording, samples)
+        if deviation > FOLLOW_TOLERANCE_RAD:
+            # A --rate too sparse for the motion had written a start and an end, unsaid.
+            denser = next((r for r in DENSER_RATES_HZ if r > rate_hz and _deviation_rad(
+                recording, samples_of(recording, r)) <= FOLLOW_TOLERANCE_RAD), None)  # fmt: skip
     return ExportResult(output, fmt, len(samples.time_s), float(samples.time_s[-1]), ratios,
-                        deviation)  # fmt: skip
+                        deviation, denser)  # fmt: skip
