@@ -240,7 +240,7 @@ def test_a_log_outside_the_position_limits_is_refused_with_a_fix_that_works(
         .err.strip()
         .endswith(
             "panda_joint1 = +31.383222 rad, 28 rad above its limit +2.8973 at t = 0.000 s "
-            "(degrees, not radians? labanrec import --degrees converts them)"
+            f"(degrees, not radians? labanrec import {degrees} --degrees converts them)"
         )
     )
     assert main(["retime", str(degrees), "--speed", "0.5", "-o", str(out)]) == 2

@@ -27,6 +27,7 @@ which is what the descriptors work on, whatever the input rate.
 from __future__ import annotations
 
 import re
+import shlex
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -364,7 +365,8 @@ def check_position_limits(
     name = trajectory.joint_names[j] if j < len(trajectory.joint_names) else f"joint {j + 1}"
     excess = abs(float(q[i, j]) - limit)
     if looks_like_degrees(q) and excess > DEGREES_EXCESS_RAD:  # not a hair past a limit
-        hint = "degrees, not radians? labanrec import --degrees converts them"
+        hint = (f"degrees, not radians? labanrec import {shlex.quote(trajectory.source)} "
+                "--degrees converts them")  # fmt: skip
     elif excess <= MEASURED_SLACK_RAD:  # only what is planned is checked without slack
         hint = "a path bending past a limit its samples touch: nothing is planned past a limit"
     else:
