@@ -314,15 +314,19 @@ def _floors_doubled(segments: list[Segment], rests: set[float]) -> list[Segment]
             else s for s in segments]  # fmt: skip
 
 
+def _as_trajectory(source: JointTrajectory, result: RetimedTrajectory) -> JointTrajectory:
+    """The retimed motion as a trajectory of ``source``'s arm (no held joints, no gaps)."""
+    return replace(source, time_s=result.time_s, q_rad=result.q_rad,
+                   finger_m=np.zeros((len(result.time_s), 0)), gaps_s=())  # fmt: skip
+
+
 def _rests_not_stops(source: JointTrajectory, result: RetimedTrajectory) -> set[float]:
     """The source start times of the rests with a floor (between movements found between
     stops) in which annotate finds no stop in the retimed motion: its end effector's
     low-passed speed under the stop speed for ``stop_min_duration_s`` (a 0.36 s rest, still
     to the millimetre, between two 1 m/s movements had not: they read as one)."""
     th = DEFAULT_THRESHOLDS
-    out = replace(source, time_s=result.time_s, q_rad=result.q_rad,
-                  finger_m=np.zeros((len(result.time_s), 0)), gaps_s=())  # fmt: skip
-    kin = D.kinematics(out)
+    kin = D.kinematics(_as_trajectory(source, result))
     limit = stop_speed(kin, th)
     still = kin.rest_speed_m_s <= limit
     unread, start_s = set(), 0.0
@@ -1577,9 +1581,7 @@ def _retimed(
         raise RuntimeError(f"retimed motion outside the limits: {result.limit_ratios}")
     # The path between the log's samples (a spline through them) may pass a limit the log
     # only touches: refused, not clipped.
-    check_position_limits(replace(trajectory, time_s=result.time_s, q_rad=result.q_rad,
-                                  finger_m=np.zeros((len(result.time_s), 0))),
-                          "the retimed path")  # fmt: skip
+    check_position_limits(_as_trajectory(trajectory, result), "the retimed path")
     timed = request.time is not None or request.duration_s is not None or request.speed is not None
     asked = sum(s.duration_s for s in segments if s.changed)
     if request.duration_s is not None:
