@@ -509,6 +509,21 @@ def test_a_quick_stroke_from_rest_keeps_its_waypoints(tmp_path: Path) -> None:
         assert len(moves) == 2 and all(len(m.waypoint_params) == vias for m in moves), moves
 
 
+def _bare_shy(path: Path, noise_rad: float = 0.0) -> Path:
+    """Shy's arm joints as a bare 100 Hz log (no session: annotate finds its movements
+    between stops), with Gaussian noise of ``noise_rad`` (seed 1) when given."""
+    _, batch = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
+    t = (batch.stamps_ns - batch.stamps_ns[0]) / 1e9
+    grid = np.arange(0.0, t[-1], 0.01)
+    q = np.stack([np.interp(grid, t, batch.position[:, j]) for j in range(7)], axis=1)
+    if noise_rad:
+        q += np.random.default_rng(1).normal(0.0, noise_rad, q.shape)
+    with mcapfile.RecordingWriter(path) as writer:
+        writer.write_joint_states("/joint_states", np.round(grid * 1e9).astype(np.int64),
+                                  robot.JOINT_NAMES[:7], q)  # fmt: skip
+    return path
+
+
 def test_a_shortest_retime_of_a_log_without_waypoints_keeps_its_movements_apart(
     tmp_path: Path,
 ) -> None:
@@ -518,14 +533,7 @@ def test_a_shortest_retime_of_a_log_without_waypoints_keeps_its_movements_apart(
     to 0.299 s, under annotate's 0.3 s stop: 2 movements)."""
     from labanrec.motion.time_law import STOP_REST_S
 
-    _, batch = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
-    t = (batch.stamps_ns - batch.stamps_ns[0]) / 1e9
-    grid = np.arange(0.0, t[-1], 0.01)
-    q = np.stack([np.interp(grid, t, batch.position[:, j]) for j in range(7)], axis=1)
-    bare = tmp_path / "bare.mcap"
-    with mcapfile.RecordingWriter(bare) as writer:
-        writer.write_joint_states("/joint_states", np.round(grid * 1e9).astype(np.int64),
-                                  robot.JOINT_NAMES[:7], q)  # fmt: skip
+    bare = _bare_shy(tmp_path / "bare.mcap")
     with pytest.raises(InfeasibleRequest) as refused:
         retime(bare, tmp_path / "no.mcap", RetimeRequest(duration_s=1.0))
     result = retime(bare, tmp_path / "short.mcap",
@@ -558,15 +566,7 @@ def test_a_time_pace_beyond_the_limits_names_a_duration_that_passes(tmp_path: Pa
     on its path; the refusal names the --duration that times it as fast as they allow,
     which --time cannot take (it had named only what the movements' proportions need),
     and that --duration retimes it."""
-    _, batch = mcapfile.read_joint_states(RECORDINGS / "shy.mcap")
-    t = (batch.stamps_ns - batch.stamps_ns[0]) / 1e9
-    grid = np.arange(0.0, t[-1], 0.01)
-    q = np.stack([np.interp(grid, t, batch.position[:, j]) for j in range(7)], axis=1)
-    q += np.random.default_rng(1).normal(0.0, 5e-4, q.shape)
-    noisy = tmp_path / "noisy.mcap"
-    with mcapfile.RecordingWriter(noisy) as writer:
-        writer.write_joint_states("/joint_states", np.round(grid * 1e9).astype(np.int64),
-                                  robot.JOINT_NAMES[:7], q)  # fmt: skip
+    noisy = _bare_shy(tmp_path / "noisy.mcap", noise_rad=5e-4)
     with pytest.raises(InfeasibleRequest, match="instead of --time") as refused:
         retime(noisy, tmp_path / "no.mcap", RetimeRequest(time=Time.SUDDEN))
     named = float(str(refused.value).split("--duration ")[1].split()[0])
