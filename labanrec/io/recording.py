@@ -289,17 +289,16 @@ def resolve_arm(
     if arm is not None or description is None:
         return arm
     recorded = recorded_robot(metadata or {})
+    urdf = _urdf_file_of(description, metadata)
     try:
         # As the take was recorded on it: the session's --ee-frame and --limits.
-        return as_recorded(arm_for_description(description, str(path),
-                                               _urdf_file_of(description, metadata)),
-                           recorded)  # fmt: skip
+        return as_recorded(arm_for_description(description, str(path), urdf), recorded)
     except InputError as exc:
         named = _arm_by_names(path, topic, channels)
         differs = "" if named is None else chain_difference(description, kinematics(named))
         if named is not None and not differs:
             return as_recorded(named, recorded)
-        gone = _urdf_gone(description, metadata)  # a moved or edited URDF: said
+        gone = "" if urdf is not None else _urdf_gone(metadata)  # moved or edited: said
         if named is not None:  # another arm with the built-in's joint names: not that one
             raise InputError(
                 f"{ROBOT_DESCRIPTION_TOPIC}: {exc.message}{gone}; its joints are named as the "
@@ -324,11 +323,9 @@ def _urdfs_named(metadata: Mapping[str, Mapping[str, object]] | None) -> list[Pa
     ]
 
 
-def _urdf_gone(description: str, metadata: Mapping[str, Mapping[str, object]] | None) -> str:
-    """Where the URDF a file names is not its description's any more: "; the URDF it was
-    made from, PATH, is not there (or has changed since)", else ""."""
-    if _urdf_file_of(description, metadata) is not None:
-        return ""
+def _urdf_gone(metadata: Mapping[str, Mapping[str, object]] | None) -> str:
+    """For a file whose URDF is not where it names it with its description's text: "; the
+    URDF it was made from, PATH, is not there (or has changed since)", else ""."""
     for named in _urdfs_named(metadata):
         state = "has changed since" if named.is_file() else "is not there"
         return f"; the URDF it was made from, {named}, {state}"
