@@ -31,7 +31,6 @@ import contextlib
 import io
 import os
 import secrets
-import shlex
 import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -48,7 +47,7 @@ from scipy.interpolate import CubicSpline
 from labanrec.errors import CheckFailed, InputError, OutputExistsError
 from labanrec.io import mcapfile
 from labanrec.io.recording import Recording, read_recording
-from labanrec.io.trajectory import looks_like_degrees, stamp_order
+from labanrec.io.trajectory import degrees_fix, looks_like_degrees, stamp_order
 from labanrec.robot.arm import Arm
 from labanrec.robot.limits import JointLimits
 
@@ -235,8 +234,7 @@ def limit_ratios(samples: Samples, path: Path, limits: JointLimits) -> dict[str,
     high = (q - lim.q_max_rad) / (lim.q_max_rad - lim.q_min_rad)
     if np.any(low > 0) or np.any(high > 0):
         k = int(np.argmax(np.max(np.maximum(low, high), axis=0)))
-        degrees = (f" (its positions look like degrees: labanrec import "
-                   f"{shlex.quote(str(path))} --degrees converts them)"
+        degrees = (f" (its positions look like degrees: {degrees_fix(path)})"
                    if looks_like_degrees(samples.q_rad) else "")  # fmt: skip
         raise CheckFailed(f"joint {k + 1} leaves its position limits "
                           f"[{lim.q_min_rad[k]}, {lim.q_max_rad[k]}]; not exported{degrees}",

@@ -336,6 +336,11 @@ POSITION_CHECK_ROWS = 1 << 16
 """Samples checked at a time by :func:`check_position_limits`."""
 
 
+def degrees_fix(source: str | Path) -> str:
+    """The import that reads a log logged in degrees as radians, for the hints that name it."""
+    return f"labanrec import {shlex.quote(str(source))} --degrees converts them"
+
+
 def check_position_limits(
     trajectory: JointTrajectory, what: str = "the log", slack_rad: float = 0.0
 ) -> None:
@@ -365,8 +370,7 @@ def check_position_limits(
     name = trajectory.joint_names[j] if j < len(trajectory.joint_names) else f"joint {j + 1}"
     excess = abs(float(q[i, j]) - limit)
     if looks_like_degrees(q) and excess > DEGREES_EXCESS_RAD:  # not a hair past a limit
-        hint = (f"degrees, not radians? labanrec import {shlex.quote(trajectory.source)} "
-                "--degrees converts them")  # fmt: skip
+        hint = f"degrees, not radians? {degrees_fix(trajectory.source)}"
     elif excess <= MEASURED_SLACK_RAD:  # only what is planned is checked without slack
         hint = "a path bending past a limit its samples touch: nothing is planned past a limit"
     else:

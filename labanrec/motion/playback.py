@@ -63,7 +63,7 @@ import numpy.typing as npt
 from mujoco import rollout
 
 from labanrec.errors import CheckFailed, InputError
-from labanrec.io.trajectory import JointTrajectory, looks_like_degrees
+from labanrec.io.trajectory import JointTrajectory, degrees_fix, looks_like_degrees
 from labanrec.motion.smoothing import (
     CONTROL_RATE_HZ,
     DEVIATION_TOLERANCE_RAD,
@@ -461,8 +461,7 @@ def _position_fix(trajectory: JointTrajectory, options: ReplayOptions) -> str:
     lim = trajectory.arm.limits
     q, t = trajectory.q_rad, trajectory.time_s
     if looks_like_degrees(q):
-        return ("the log's positions look like degrees: labanrec import "
-                f"{shlex.quote(trajectory.source)} --degrees converts them")  # fmt: skip
+        return f"the log's positions look like degrees: {degrees_fix(trajectory.source)}"
     inside = np.all((q >= lim.q_min_rad) & (q <= lim.q_max_rad), axis=1)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
     runs = sorted(zip(edges[::2], edges[1::2] - 1, strict=True),
