@@ -1242,6 +1242,26 @@ def test_a_table_in_degrees_is_refused_and_a_row_without_a_time_dropped(
     assert mcapfile.read_metadata(done)["labanrec.import"]["dropped_non_finite"] == 2
 
 
+def test_a_dropped_first_sample_moves_the_source_start_to_the_first_kept(tmp_path: Path) -> None:
+    """The import record's ``source_start_ns`` is the first written sample's source time:
+    a first row dropped for a NaN joint had left it at the dropped row's stamp, 10 ms
+    before the written times' zero. (The Python API also takes ``output`` as a str.)"""
+    stamps = 1_700_000_000_000_000_000 + np.arange(200, dtype=np.int64) * 10_000_000
+    q = np.tile(robot.HOME_Q_RAD, (200, 1))
+    q[:, 0] += np.linspace(0.0, 0.2, 200)
+    q[0, 2] = np.nan
+    source = tmp_path / "nan_first.csv"
+    rows = [",".join([str(stamp), *(repr(float(v)) for v in row)])
+            for stamp, row in zip(stamps, q, strict=True)]
+    header = ",".join(["stamp_ns", *robot.ARM_JOINT_NAMES])
+    source.write_text("\n".join([header, *rows]) + "\n")
+    (done,) = import_file(source, str(tmp_path / "nan_first.mcap"))
+    record = mcapfile.read_metadata(done)["labanrec.import"]
+    assert record["dropped_non_finite"] == 1
+    assert record["source_start_ns"] == int(stamps[1])
+    np.testing.assert_allclose(_imported(done).time_s, (stamps[1:] - stamps[1]) / 1e9, atol=NS)
+
+
 def test_fingers_in_millimetres_are_held_open_by_import_and_refused_by_the_stages(
     tmp_path: Path, log: dict[str, Any], capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -412,6 +412,8 @@ def _checked(
             fingers_held = "their positions are not finite" if held else None
         elif (outside := held_outside_range(finger, robot)) is not None:
             finger, fingers_held = None, f"{outside} (logged in millimetres?)"
+    if t0_ns is not None:  # the first kept sample's own time (the first may be dropped)
+        t0_ns += int(round(float(t[0]) * 1e9))
     rate = (len(t) - 1) / float(t[-1] - t[0])
     if rate < MIN_RATE_HZ:
         # A bag's times are its messages' own; only a table's times can be misread.
@@ -784,7 +786,8 @@ def _joint_episode(
         finger_from=finger_from, numbers=numbers,
     )  # fmt: skip
     dropped = episode.dropped_duplicates + int(copies.sum())
-    spliced = () if jumps is None else tuple(float((t_ns[k + 1] - t0) / 1e9) for k in jumps)
+    start = t0 if episode.t0_ns is None else episode.t0_ns  # the first kept message's
+    spliced = () if jumps is None else tuple(float((t_ns[k + 1] - start) / 1e9) for k in jumps)
     return replace(episode, reordered=reordered, dropped_duplicates=dropped,
                    clock_jumps_s=spliced)  # fmt: skip
 
@@ -1758,7 +1761,7 @@ def default_outputs(source: ImportedSource, output: Path | None) -> list[Path]:
 
 def import_file(
     path: str | Path,
-    output: Path | None = None,
+    output: str | Path | None = None,
     options: ImportOptions = ImportOptions(),
     *,
     force: bool = False,
@@ -1769,7 +1772,7 @@ def import_file(
         InputError: bad input (nothing written), or an output that exists without ``force``.
     """
     source = read_source(path, options)
-    targets = default_outputs(source, output)
+    targets = default_outputs(source, None if output is None else Path(output))
     # a rosbag2 bag is its folder: every file in it is the input (its storage, metadata.yaml)
     read = source.path.resolve()
     bag = read.parent if source.format == "rosbag2" and read.is_file() else read
