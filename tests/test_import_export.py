@@ -1251,8 +1251,10 @@ def test_a_dropped_first_sample_moves_the_source_start_to_the_first_kept(tmp_pat
     q[:, 0] += np.linspace(0.0, 0.2, 200)
     q[0, 2] = np.nan
     source = tmp_path / "nan_first.csv"
-    rows = [",".join([str(stamp), *(repr(float(v)) for v in row)])
-            for stamp, row in zip(stamps, q, strict=True)]
+    rows = [
+        ",".join([str(stamp), *(repr(float(v)) for v in row)])
+        for stamp, row in zip(stamps, q, strict=True)
+    ]
     header = ",".join(["stamp_ns", *robot.ARM_JOINT_NAMES])
     source.write_text("\n".join([header, *rows]) + "\n")
     (done,) = import_file(source, str(tmp_path / "nan_first.mcap"))
