@@ -1573,6 +1573,34 @@ def test_an_empty_table_cell_is_a_missing_value(tmp_path: Path) -> None:
     assert "dropped: 2 with a non-finite time or position" in ran.stdout, ran.stdout
 
 
+def test_an_empty_velocity_cell_derives_that_velocity_only(tmp_path: Path) -> None:
+    """One velocity cell left empty: that sample's velocities come from the positions, every
+    other sample keeps the source's, and the import says where (one empty cell had thrown
+    away all of the table's velocities)."""
+    table = tmp_path / "shy.csv"
+    export_recording(SHY, "csv", table)
+    lines = table.read_text().splitlines()[:2000]
+    cells = lines[500].split(",")
+    cells[10] = ""  # the velocity of joint 2 at sample 499
+    lines[500] = ",".join(cells)
+    gappy = tmp_path / "gappy.csv"
+    gappy.write_text("\n".join(lines) + "\n")
+    (done,) = import_file(gappy, tmp_path / "gappy.mcap")
+    record = mcapfile.read_metadata(done)["labanrec.import"]
+    assert "velocity" not in record["derived"]
+    assert record["velocities_replaced"].startswith("at 1 of 1999 samples they are not finite")
+    _times, source = mcapfile.read_joint_states(SHY)
+    _times, batch = mcapfile.read_joint_states(done)
+    others = np.ones(1999, dtype=bool)
+    others[499] = False
+    np.testing.assert_array_equal(batch.velocity[others, :7], source.velocity[:1999][others, :7])
+    assert abs(batch.velocity[499, 1] - source.velocity[499, 1]) < 0.01  # by the positions
+    from .incli import run
+
+    ran = run("import", str(gappy), "-o", str(tmp_path / "said.mcap"))
+    assert "the source's velocities: at 1 of 1999 samples they are not finite" in ran.stdout
+
+
 def test_the_commands_named_after_a_success_quote_their_paths(tmp_path: Path) -> None:
     """A file with a space in its name: the command import names to inspect it, and the
     one export names to send its goal, quote it as a shell needs (they had been printed

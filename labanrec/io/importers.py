@@ -394,15 +394,25 @@ def _checked(
         if velocity.shape != arm.shape:
             raise InputError(f"{label}velocities {velocity.shape} but positions {arm.shape}",
                              path=path)  # fmt: skip
-        if not np.all(np.isfinite(velocity)):
+        unknown = ~np.isfinite(velocity)
+        if np.all(unknown.any(axis=1)):
             # A driver that does not know its velocities (NaN): derived from the positions,
             # as for a source without them (the import record's ``derived``).
             velocity = None
             velocities_replaced = "they are not finite"
         else:
+            # A few missing (an empty cell): derived there only, the source's kept elsewhere.
+            partly = None
+            if unknown.any():
+                velocity = np.where(unknown, derived_velocity(t, arm), velocity)
+                rows = int(unknown.any(axis=1).sum())
+                partly = (f"at {rows} of {len(t)} samples they are not finite: derived there "
+                          "from the positions")  # fmt: skip
             velocities_replaced = _velocities_disagree(t, arm, velocity)
             if velocities_replaced is not None:
                 velocity = None
+            else:
+                velocities_replaced = partly
     finger, fingers_held = None, None
     if fingers is not None:
         finger = np.asarray(fingers, dtype=np.float64)
@@ -458,7 +468,7 @@ def _velocities_disagree(t: FloatArray, q: FloatArray, dq: FloatArray) -> str | 
     """Why the logged velocities ``dq`` are not the positions' (N, dof) at times ``t``, or
     None: their RMS difference from the positions' finite differences, against the size of
     those (a filtered or lagging velocity stays well inside :data:`VELOCITY_DISAGREEMENT`)."""
-    derived = np.gradient(q, t, axis=0, edge_order=2)
+    derived = derived_velocity(t, q)
     size = float(np.sqrt(np.mean(derived**2)))
     if float(np.max(np.abs(derived), initial=0.0)) < MOVING_RAD_S or size == 0.0:
         return None
