@@ -1669,3 +1669,21 @@ def test_an_export_too_sparse_for_its_motion_says_how_far_it_passes(tmp_path: Pa
     assert ran.returncode == 0 and "mrad from the recorded" not in ran.stdout, ran.stdout
     ran = run("export", str(SHY), "--to", "ros2-trajectory", "-o", str(tmp_path / "g.yaml"))
     assert ran.returncode == 0 and "mrad from the recorded" not in ran.stdout, ran.stdout
+
+
+def test_an_export_under_the_import_floor_says_import_will_not_read_it(tmp_path: Path) -> None:
+    """A 5 Hz CSV export follows shy within 10 mrad but is under import's 10 Hz floor: the
+    export says so and names the rate that would be read back (it had been unsaid, and the
+    file then refused by import)."""
+    from .incli import run
+
+    sparse = tmp_path / "r5.csv"
+    ran = run("export", str(SHY), "--to", "csv", "--rate", "5", "-o", str(sparse))
+    assert ran.returncode == 0 and "import will not read this one back" in ran.stdout, ran.stdout
+    assert run("import", str(sparse), "-o", str(tmp_path / "r5.mcap")).returncode == 2
+    named = re.search(r"\(--rate (\S+) or more would\)", ran.stdout)
+    assert named, ran.stdout
+    dense = tmp_path / "r10.csv"
+    ran = run("export", str(SHY), "--to", "csv", "--rate", named.group(1), "-o", str(dense))
+    assert ran.returncode == 0 and "will not read" not in ran.stdout, ran.stdout
+    assert run("import", str(dense), "-o", str(tmp_path / "r10.mcap")).returncode == 0

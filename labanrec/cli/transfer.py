@@ -157,6 +157,7 @@ def export_command(
     """Export a recording's arm joints as CSV, npz, a ROS 2 JointTrajectory or a rosbag2 bag."""
     # lazy: start-up cost (--help must not load rosbags, scipy or Pinocchio)
     from labanrec.io.exporters import FOLLOW_TOLERANCE_RAD, export_recording
+    from labanrec.io.trajectory import MIN_RATE_HZ
 
     arm = arm_from_options(robot, ee_frame, limits_file)
     result = export_recording(
@@ -175,6 +176,10 @@ def export_command(
             f"  note: the trajectory through its {result.points} points passes up to "
             f"{result.deviation_rad * 1000:.0f} mrad from the recorded joints{denser}"
         )
+    if fmt != "ros2-trajectory" and rate_hz is not None and rate_hz < MIN_RATE_HZ:
+        click.echo(f"  note: labanrec reads logs of {MIN_RATE_HZ:g} Hz or more, so labanrec "
+                   f"import will not read this one back (--rate {MIN_RATE_HZ:g} or more "
+                   "would)")  # fmt: skip
     if fmt == "ros2-trajectory" and result.path.suffix.lower() in (".yaml", ".yml"):
         size = result.path.stat().st_size
         if size < ARGUMENT_MAX_BYTES:
