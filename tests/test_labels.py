@@ -114,8 +114,36 @@ def test_margins_are_signed_against_the_expected_label(shipped_recording: Path) 
             label = other.labels[feature]
             assert (label.margin < 0) == (label.value != wanted[feature]), (name, feature)
             assert label.as_dict()["margin_against"] == wanted[feature]
+            # the value and threshold reported are those the margin is taken between (a
+            # Shape Form checked against one decided on the tool tilt had kept its own
+            # wrist bend and cut: happy against sad read "100.4 vs 85, margin -65")
+            gap = abs(label.measured - label.threshold)
+            assert gap == pytest.approx(abs(label.margin), abs=1e-9), (name, feature, label)
         for violation in other.violations:
             assert violation.margin < 0
+            gap = abs(violation.measured - violation.threshold)
+            assert gap == pytest.approx(abs(violation.margin), abs=1e-9), (name, violation)
+
+
+def test_moving_fingers_make_weight_light_and_are_what_it_reports() -> None:
+    """Shy with its fingers opening by 1 cm: Light, and the label reports the fingers'
+    range against their threshold, in metres (it had reported joint 7's 0.006 degrees
+    against 1 degree beside a margin of -9, taken on the fingers)."""
+    from dataclasses import replace
+
+    from labanrec.io.recording import read_recording
+    from labanrec.laban.thresholds import DEFAULT_THRESHOLDS
+
+    shy = read_recording(RECORDINGS / "shy.mcap")
+    trajectory = shy.trajectory
+    opening = np.linspace(0.0, 0.01, len(trajectory.time_s))[:, None]
+    fingers = replace(trajectory, finger_m=trajectory.finger_m + opening)
+    weight = annotate(replace(shy, trajectory=fingers)).labels["weight"]
+    assert weight.value == "light" and weight.descriptor == "finger range of motion (m)"
+    assert weight.measured == pytest.approx(0.01, abs=1e-6)  # and the recorded fingers
+    assert weight.threshold == DEFAULT_THRESHOLDS.strong_max_finger_range_m
+    assert weight.margin == pytest.approx(weight.threshold - weight.measured)
+    assert annotate(shy).labels["weight"].descriptor == "joint 7 range of motion (deg)"
 
 
 def test_a_value_at_its_threshold_is_uncertain() -> None:

@@ -83,6 +83,9 @@ class Label:
             descriptor's unit, from the threshold table) are uncertain.
         against: The value :attr:`margin` is measured against: the expected one once
             checked (:func:`check`), else the label's own.
+        measured_for: For a value whose margin is taken on another descriptor than the
+            label's own (a Shape Form decided on the tool tilt against one decided on the
+            wrist bend): that value's (measured, threshold, descriptor).
     """
 
     feature: str
@@ -94,6 +97,7 @@ class Label:
     margins: dict[str, float] = field(default_factory=dict)
     uncertain_within: float = 0.0
     against: str = ""
+    measured_for: Mapping[str, tuple[float, float, str]] = field(default_factory=dict)
 
     @property
     def margin(self) -> float:
@@ -117,6 +121,10 @@ class Label:
                            threshold=count + self.margins["none"],
                            descriptor="retreats per movement (Retreating, so a mode)",
                            uncertain_within=self.details["quality_uncertain_within"])  # fmt: skip
+        if wanted in self.measured_for:
+            measured, threshold, descriptor = self.measured_for[wanted]
+            return replace(self, against=wanted, measured=measured, threshold=threshold,
+                           descriptor=descriptor)  # fmt: skip
         return replace(self, against=wanted)
 
     def as_dict(self) -> dict[str, object]:
@@ -387,31 +395,30 @@ def _weight_label(
 ) -> Label:
     """Weight: the last joint's range (the Panda's joint 7; and the fingers'); none = Strong.
 
-    Moving fingers also make it Light: their excess over ``strong_max_finger_range_m``,
-    in units of that threshold, is scaled to the last-joint threshold for the margin.
+    Moving fingers also make it Light. The two decisions are compared in units of their
+    thresholds; the one nearer its threshold (or further past it) gives the label its
+    measured value, threshold and margin, in its own unit (the fingers' in metres, with
+    the uncertainty band scaled alike).
     """
     wrist_deg = float(np.degrees(np.ptp(kin.q_rad[:, -1])))
     finger = (
         float(np.max(np.ptp(trajectory.finger_m, axis=0))) if trajectory.finger_m.shape[1] else 0.0
     )
-    limit = th.strong_max_wrist_range_deg
-    strong_margin = min(
-        limit - wrist_deg,
-        (th.strong_max_finger_range_m - finger) / th.strong_max_finger_range_m * limit,
-    )
-    return Label(
-        "weight",
-        "strong" if strong_margin > 0 else "light",
-        wrist_deg,
-        limit,
-        f"joint {kin.q_rad.shape[1]} range of motion (deg)",
-        {
-            "finger_range_m": finger,
-            "weight_effort_m2_s2": float(max(r.weight_effort_m2_s2 for r in reports)),
-        },
-        {"strong": strong_margin, "light": -strong_margin},
-        th.weight_uncertain_deg,
-    )
+    limit, finger_limit = th.strong_max_wrist_range_deg, th.strong_max_finger_range_m
+    details = {
+        "finger_range_m": finger,
+        "weight_effort_m2_s2": float(max(r.weight_effort_m2_s2 for r in reports)),
+    }
+    if (finger_limit - finger) / finger_limit < (limit - wrist_deg) / limit:
+        # the fingers decide (a gripper opening): reported as what they are
+        margin, within = finger_limit - finger, th.weight_uncertain_deg / limit * finger_limit
+        measured, threshold, descriptor = finger, finger_limit, "finger range of motion (m)"
+    else:
+        margin, within = limit - wrist_deg, th.weight_uncertain_deg
+        measured, threshold = wrist_deg, limit
+        descriptor = f"joint {kin.q_rad.shape[1]} range of motion (deg)"
+    return Label("weight", "strong" if margin > 0 else "light", measured, threshold, descriptor,
+                 details, {"strong": margin, "light": -margin}, within)  # fmt: skip
 
 
 SHAPE_FORMS = ("wall-like", "ball-like", "pin-like", "screw-like")
@@ -449,6 +456,20 @@ def _form_of_samples(kin: D.Kinematics, th: Thresholds) -> list[str]:
     return out
 
 
+def _form_decision(form: str, tilt_deg: float, bend_deg: float, margin: float,
+                   th: Thresholds) -> tuple[float, float, str]:  # fmt: skip
+    """The (measured, threshold, descriptor) of the decision that gives ``form`` its
+    ``margin`` (:func:`form_margins`: the smallest of the decisions leading to it)."""
+    if form in ("wall-like", "pin-like") and margin == tilt_deg - th.screw_max_tool_tilt_deg:
+        return tilt_deg, th.screw_max_tool_tilt_deg, "median tool tilt (deg)"
+    if form in ("wall-like", "pin-like"):
+        return bend_deg, th.wall_min_wrist_bend_deg, "median wrist bend, arm to tool axis (deg)"
+    if form == "ball-like" or margin == tilt_deg - th.ball_max_tool_tilt_deg:
+        # Ball-like, or Screw-like nearer the Ball cut than its own
+        return tilt_deg, th.ball_max_tool_tilt_deg, "median tool tilt (deg)"
+    return tilt_deg, th.screw_max_tool_tilt_deg, "median tool tilt from straight down (deg)"
+
+
 def _shape_form_label(kin: D.Kinematics, th: Thresholds) -> tuple[Label, dict[str, float]]:
     """Shape Form from the arm's posture, on the medians of the tool tilt and wrist bend;
     the share of samples showing that form says whether it is held (static)."""
@@ -458,17 +479,8 @@ def _shape_form_label(kin: D.Kinematics, th: Thresholds) -> tuple[Label, dict[st
     form = max(margins, key=lambda f: margins[f])
     counts = Counter(_form_of_samples(kin, th))
     shares = {f: counts.get(f, 0) / len(kin.time_s) for f in SHAPE_FORMS}
-    if form in ("wall-like", "pin-like") and margins[form] == tilt - th.screw_max_tool_tilt_deg:
-        measured, threshold, descriptor = tilt, th.screw_max_tool_tilt_deg, "median tool tilt (deg)"
-    elif form in ("wall-like", "pin-like"):
-        measured, threshold = bend, th.wall_min_wrist_bend_deg
-        descriptor = "median wrist bend, arm to tool axis (deg)"
-    elif form == "ball-like" or margins[form] == tilt - th.ball_max_tool_tilt_deg:
-        # Ball-like, or Screw-like nearer the Ball cut than its own
-        measured, threshold, descriptor = tilt, th.ball_max_tool_tilt_deg, "median tool tilt (deg)"
-    else:
-        measured, threshold = tilt, th.screw_max_tool_tilt_deg
-        descriptor = "median tool tilt from straight down (deg)"
+    decided = {f: _form_decision(f, tilt, bend, margins[f], th) for f in SHAPE_FORMS}
+    measured, threshold, descriptor = decided[form]
     angle_from_down = np.degrees(np.arccos(np.clip(-kin.tool_axis[:, 2], -1.0, 1.0)))
     details = {
         "share": shares[form],
@@ -493,6 +505,7 @@ def _shape_form_label(kin: D.Kinematics, th: Thresholds) -> tuple[Label, dict[st
         details,
         margins,
         th.shape_form_uncertain_deg,
+        measured_for={f: d for f, d in decided.items() if d != decided[form]},
     )
     return label, shares
 
