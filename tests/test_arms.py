@@ -156,6 +156,33 @@ def test_a_collision_mesh_mujoco_cannot_read_is_one_error(tmp_path: Path) -> Non
     assert info.value.path == str(urdf.resolve())
 
 
+def test_a_users_gripper_is_held_half_open_and_recorded_without_contact(tmp_path: Path) -> None:
+    """The Panda's URDF copied and renamed: its fingers are held at the middle of their
+    URDF range, as the built-in's at 0.02 m (they had been held at 0: the take failed its
+    check on a contact between the fingers; with a range from 0.01, record passed a file
+    whose fingers every other stage refused as outside it)."""
+    import labanrec
+    from labanrec.laban.expressions import get_expression
+    from labanrec.sim.checks import check_recording
+
+    text = (builtin_arm("panda").urdf_text.replace("panda_joint", "my_joint")
+            .replace("panda_finger_joint", "my_finger_joint"))  # fmt: skip
+    urdf = tmp_path / "myarm.urdf"
+    urdf.write_text(text)
+    assert load_arm(urdf).held_joints == (("my_finger_joint1", 0.02),)  # joint2 mimics it
+    narrow = tmp_path / "narrow.urdf"
+    narrow.write_text(text.replace('lower="0.0" upper="0.04"', 'lower="0.01" upper="0.04"'))
+    arm = load_arm(narrow)
+    assert arm.held_joints == (("my_finger_joint1", 0.025),)
+    take = tmp_path / "angry.mcap"
+    labanrec.record(labanrec.RecordConfig(get_expression("angry"), take, arm=arm, rate_hz=100))
+    report = check_recording(take, arm=arm)
+    assert report.violations == [] and report.contact == ""
+    from labanrec.io.doctor import doctor
+
+    assert doctor(take).clean  # the fingers inside their range
+
+
 def test_a_users_urdf_is_read_as_its_own_arm_and_its_mistakes_named(tmp_path: Path) -> None:
     """The Panda's URDF renamed (my_joint1.., fingers my_finger_joint1..): its joints were
     taken for the xArm 7's joint1.. (by their suffix) wherever its description could not be

@@ -380,7 +380,7 @@ def arm_from_urdf_text(
                              f"{limits.q_max_rad[j]:g})", path=of("home_q_rad"))  # fmt: skip
     arm_joints = {joint.get("name", "") for joint in chain}
     held = tuple(
-        (str(joint.get("name")), 0.0)
+        (str(joint.get("name")), _held_position(joint))
         for joint in root.findall("joint")
         if joint.get("type") in ("revolute", "prismatic")
         and joint.get("name") not in arm_joints
@@ -398,6 +398,19 @@ def arm_from_urdf_text(
         home_q_rad=home_q,
         limits_source=limits_source,
     )
+
+
+def _held_position(joint: ET.Element) -> float:
+    """Where a joint off the arm's chain is held: the middle of its URDF range (a gripper
+    half open, as the built-in Panda's fingers at 0.02 m; at 0 a copied Panda's fingers
+    touched, and a range from 0.01 did not hold 0 at all), 0 without a usable range."""
+    limit = joint.find("limit")
+    if limit is None:
+        return 0.0
+    lower, upper = _float(limit, "lower", 0.0), _float(limit, "upper", 0.0)
+    if not (math.isfinite(lower) and math.isfinite(upper)) or lower > upper:
+        return 0.0
+    return 0.5 * (lower + upper)
 
 
 def _origin_length(joint: ET.Element) -> float:
