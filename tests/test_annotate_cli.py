@@ -166,6 +166,27 @@ def test_a_threshold_given_twice_in_a_json_file_is_refused(shy: Path, tmp_path: 
     assert line.startswith(f"labanrec: error: {table}: ") and "given twice" in line, line
 
 
+@pytest.mark.parametrize(
+    ("name", "text", "error"),
+    [
+        ("deep.json", "[" * 100_000 + "]" * 100_000, "nested too deep"),
+        ("deep.toml", "a = " + "[" * 100_000 + "]" * 100_000, "nested too deep"),
+        ("th.yaml", "sudden_mean_speed_m_s: 0.3\n", "a thresholds file is TOML (.toml) or JSON"),
+    ],
+)
+def test_a_thresholds_file_that_cannot_be_read_is_one_line(
+    shy: Path, tmp_path: Path, name: str, text: str, error: str
+) -> None:
+    """A file nested too deep for the parsers had been an internal error (exit 3, a
+    RecursionError); a YAML file had been read as JSON ("Expecting value")."""
+    table = tmp_path / name
+    table.write_text(text)
+    proc = _run(str(shy), "--thresholds", str(table), "--no-write")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    line = _one_line(proc)
+    assert line.startswith(f"labanrec: error: {table}: ") and error in line, line
+
+
 def _write_joint_file(path: Path, names, q, stamps_ns) -> None:  # type: ignore[no-untyped-def]
     with RecordingWriter(path) as writer:
         writer.write_joint_states("/joint_states", stamps_ns, names, q)

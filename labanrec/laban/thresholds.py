@@ -418,15 +418,19 @@ def load_thresholds(path: str | Path, base: Thresholds = DEFAULT_THRESHOLDS) -> 
         InputError: unreadable file, unknown key or a value that is not a number.
     """
     path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".toml", ".json"):  # a YAML file had been read as JSON, and refused so
+        raise InputError("a thresholds file is TOML (.toml) or JSON (.json)", path=path)
     try:
         text = path.read_text(encoding="utf-8")
         data: Any = (
-            tomllib.loads(text)
-            if path.suffix.lower() == ".toml"
+            tomllib.loads(text) if suffix == ".toml"
             else json.loads(text, object_pairs_hook=unique_keys)
-        )
+        )  # fmt: skip
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"cannot read thresholds: {str(exc).splitlines()[0]}", path=path) from None
+    except RecursionError:  # neither parser has a depth option
+        raise InputError("cannot read thresholds: nested too deep", path=path) from None
     if not isinstance(data, dict):
         raise InputError("thresholds must be a table of name = value", path=path)
     known = {f.name: f for f in fields(Thresholds)}
