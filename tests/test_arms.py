@@ -311,3 +311,20 @@ def test_a_users_urdf_with_relative_meshes_is_read_back_as_its_own_arm(tmp_path:
     with pytest.raises(InputError, match=r"is not there; .*not the xarm7 \(joint4 sits 50.0 mm"
                                          r".*--robot"):  # fmt: skip
         read_recording(out)
+
+
+def test_a_take_recorded_with_a_limits_file_names_its_source(tmp_path: Path) -> None:
+    """``record --limits FILE`` with a ``source``: the file read back (info, the stages)
+    names that source for its limits (it had named Franka's published parameters beside
+    the file's own joint 4 limit)."""
+    from labanrec.cli.app import main
+    from labanrec.io.recording import read_recording
+
+    limits = tmp_path / "limits.yaml"
+    limits.write_text("q_min_rad: [-2.8973, -1.7628, -2.8973, -2.5, -2.8973, -0.0175, -2.8973]\n"
+                      "source: my lab 2025\n")  # fmt: skip
+    take = tmp_path / "angry.mcap"
+    assert main(["record", "angry", "--limits", str(limits), "-o", str(take), "--quiet"]) == 0
+    arm = read_recording(take).arm
+    assert arm.limits.q_min_rad[3] == -2.5
+    assert arm.limits_source == "the take's record (my lab 2025)"

@@ -578,7 +578,9 @@ def as_recorded(arm: Arm, robot: Mapping[str, Any] | None) -> Arm:
     try:
         values = json.dumps({**limits, **({} if home is None else {"home_q_rad": home})},
                             sort_keys=True)  # fmt: skip
-        recorded = _rebuilt(arm.urdf_text, arm.name, ee, values, arm.limits_source,
+        source = robot.get("limits_source")  # what the take was recorded with says
+        recorded = _rebuilt(arm.urdf_text, arm.name, ee, values,
+                            source if isinstance(source, str) else arm.limits_source,
                             arm.urdf_path)  # fmt: skip
     except (InputError, TypeError, ValueError):
         return arm  # a record labanrec cannot use: the description's arm stands
