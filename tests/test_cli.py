@@ -250,3 +250,15 @@ def test_a_closed_output_pipe_is_not_an_error() -> None:
     finally:
         os.close(write)
     assert ran.stderr == "" and ran.returncode == 141, (ran.returncode, ran.stderr)
+
+
+def test_info_of_a_retimed_take_says_the_effort_it_was_retimed_to(tmp_path: Path) -> None:
+    """Happy retimed ``--time sustained``: info prints the Time the retiming asked (it had
+    printed the recorded "time sudden" alone, while annotate checked Sustained)."""
+    out = tmp_path / "happy_sus.mcap"
+    assert run("retime", str(RECORDINGS / "happy.mcap"), "--time", "sustained", "-o",
+               str(out)).returncode == 0  # fmt: skip
+    effort = next(line for line in run("info", str(out)).stdout.splitlines() if "Effort:" in line)
+    assert "time sustained (retimed; recorded sudden)" in effort and "flow free" in effort
+    plain = run("info", str(RECORDINGS / "happy.mcap")).stdout
+    assert "time sudden" in plain and "retimed" not in plain

@@ -15,6 +15,7 @@ from labanrec.io.recording import (
     ROBOT_DESCRIPTION_TOPIC,
     joint_topic,
     resolve_arm,
+    retimed_effort_of,
     robot_description_of,
 )
 from labanrec.io.trajectory import (
@@ -75,6 +76,8 @@ class RecordingInfo:
         joints_clock: That clock ("header.stamp" or "log time"), or "".
         arm_note: Where the file's /robot_description is one arm's and its joints
             another's: what the stages need (``--robot``), else "".
+        retimed_effort: The Effort its retiming asked the take to read (its
+            ``labanrec.retime`` record's ``expected_effort``), or None when not retimed.
     """
 
     path: Path
@@ -91,6 +94,7 @@ class RecordingInfo:
     joints_duration_s: float | None = None
     joints_clock: str = ""
     arm_note: str = ""
+    retimed_effort: dict[str, str] | None = None
 
     @property
     def duration_s(self) -> float:
@@ -207,6 +211,7 @@ def recording_info(
         joints_duration_s=timed[0],
         joints_clock=timed[1],
         arm_note=note,
+        retimed_effort=retimed_effort_of(metadata),
     )
 
 
@@ -234,7 +239,10 @@ def format_info(info: RecordingInfo) -> str:
         shape = e.get("shape", {})
         assert isinstance(effort, dict) and isinstance(shape, dict)
         lines.append(f"Expression:        {e.get('title', e.get('name'))}")
-        lines.append("  Effort:          " + ", ".join(f"{k} {v}" for k, v in effort.items()))
+        retimed = info.retimed_effort or {}
+        lines.append("  Effort:          " + ", ".join(
+            f"{k} {retimed[k]} (retimed; recorded {v})" if retimed.get(k, v) != v else f"{k} {v}"
+            for k, v in effort.items()))  # fmt: skip
         lines.append(
             "  Shape:           " + ", ".join(f"{k} {v}" for k, v in shape.items() if v is not None)
         )

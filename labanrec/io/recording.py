@@ -85,6 +85,14 @@ def waypoints_of(
     return points, names
 
 
+def retimed_effort_of(metadata: Mapping[str, Any]) -> dict[str, str] | None:
+    """The Effort a file's retiming asked the take to read as a whole (its
+    ``labanrec.retime`` record's ``expected_effort``), or None when it was not retimed."""
+    retimed = metadata.get(RETIME_METADATA)
+    asked = retimed.get("expected_effort") if isinstance(retimed, dict) else None
+    return {str(k): str(v) for k, v in asked.items()} if isinstance(asked, dict) else None
+
+
 @dataclass(frozen=True)
 class Recording:
     """A joint recording as the stages use it, read once.
@@ -134,9 +142,7 @@ class Recording:
     def retimed_effort(self) -> dict[str, str] | None:
         """The Effort the file's retiming asked the take to read as a whole (its
         ``labanrec.retime`` record's ``expected_effort``), or None when it was not retimed."""
-        retimed = self.metadata.get(RETIME_METADATA)
-        asked = retimed.get("expected_effort") if isinstance(retimed, dict) else None
-        return {str(k): str(v) for k, v in asked.items()} if isinstance(asked, dict) else None
+        return retimed_effort_of(self.metadata)
 
     @property
     def playback_window_s(self) -> tuple[float, float] | None:
