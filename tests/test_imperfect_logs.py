@@ -220,6 +220,35 @@ def test_a_gap_in_a_receiver_stamped_log_keeps_its_length(tmp_path: Path) -> Non
     assert abs(len(plan.stream.playback.q_rad) / 1000 - (grid[-1] - grid[0])) < 0.02
 
 
+def test_a_long_pause_in_logging_is_a_gap_said_not_a_slow_log(tmp_path: Path) -> None:
+    """Shy at 100 Hz whose recorder paused for 200 s while the arm stood still (at 5 s):
+    it had been refused by import and every stage as a 7 Hz log (the rate of its whole
+    length), even for a window before the pause. Now its rate is its steps', it imports,
+    and the replay says where the command is the smoothed path across the gap."""
+    from labanrec.cli.app import main
+    from labanrec.io import mcapfile
+    from labanrec.io.importers import import_file
+
+    source = _shipped("shy")
+    grid = np.arange(0.0, float(source.time_s[-1]), 0.01)
+    q = np.stack([np.interp(grid, source.time_s, c) for c in source.q_rad.T], axis=1)
+    times = np.where(grid > 5.0, grid + 200.0, grid)
+    log = write_log(tmp_path / "paused.mcap", times, q)
+    (imported,) = import_file(log, tmp_path / "paused.imported.mcap")
+    assert mcapfile.read_metadata(imported)["labanrec.import"]["gaps"] == 1
+    plan = plan_replay(load_trajectory(log), ReplayOptions())
+    ((start, end),) = plan.stream.playback.smoothing.gaps_s
+    assert start == pytest.approx(5.0, abs=0.011) and end - start == pytest.approx(200.01)
+    before = plan_replay(load_trajectory(log), ReplayOptions(until_s=4.0))
+    assert before.stream.playback.smoothing.gaps_s == ()
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()) as said:
+        assert main(["replay", str(log), "--dry-run", "--quiet"]) == 0
+    assert "log: 1 gap in its logging (the longest 200.010 s, at 5.000 s)" in said.getvalue()
+
+
 @pytest.mark.parametrize("sampling", ["exponential", "jittered"])
 def test_samples_taken_at_irregular_times_keep_their_stamps(tmp_path: Path, sampling: str) -> None:
     """Samples truly taken at irregular times (a loop polling the arm when it can:

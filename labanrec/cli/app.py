@@ -748,6 +748,11 @@ def replay(
         f"{max(smoothing['deviation_rad']) * 1000:.3f} mrad max per joint, "
         f"{smoothing['ee_deviation_mm']:.3f} mm at the end effector"
     )
+    if gaps := smoothing["gaps_s"]:
+        start, end = max(gaps, key=lambda gap: gap[1] - gap[0])
+        click.echo(f"  log: {len(gaps)} gap{'s' if len(gaps) > 1 else ''} in its logging (the "
+                   f"longest {end - start:.3f} s, at {start:.3f} s): the command there is the "
+                   "smoothed path between the samples either side, not logged motion")  # fmt: skip
     if smoothing["stale_dropped"] or smoothing["late_moved"]:
         click.echo(
             f"  log: {smoothing['stale_dropped']} stale messages dropped, "

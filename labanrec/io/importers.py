@@ -424,8 +424,9 @@ def _checked(
             finger, fingers_held = None, f"{outside} (logged in millimetres?)"
     if t0_ns is not None:  # the first kept sample's own time (the first may be dropped)
         t0_ns += int(round(float(t[0]) * 1e9))
-    rate = (len(t) - 1) / float(t[-1] - t[0])
-    if rate < MIN_RATE_HZ:
+    # The rate of its steps (a pause in logging is a gap, said, not a slow log)
+    rate = 1.0 / float(np.median(steps))
+    if rate < MIN_RATE_HZ * (1.0 - 1e-9):  # a 10 Hz grid's steps are 0.1 s to rounding
         # A bag's times are its messages' own; only a table's times can be misread.
         stamped = time_source in ("header.stamp", "log time")
         hint = "labanrec reads logs of that rate or more"

@@ -688,11 +688,10 @@ def _check_samples(
             + (" (a message recorded twice: labanrec import drops the copies)" if twice else ""),
             path=source,
         )
-    duration = float(time_s[-1] - time_s[0])
-    rate = (len(time_s) - 1) / duration
-    if rate < MIN_RATE_HZ:
-        raise InputError(f"sample rate {rate:.1f} Hz is below {MIN_RATE_HZ:.0f} Hz", path=source)
     median = float(np.median(steps))
+    rate = 1.0 / median  # of its steps: a pause in logging is a gap (returned), not a slow log
+    if rate < MIN_RATE_HZ * (1.0 - 1e-9):  # a 10 Hz grid's steps are 0.1 s to rounding
+        raise InputError(f"sample rate {rate:.1f} Hz is below {MIN_RATE_HZ:.0f} Hz", path=source)
     gaps = np.flatnonzero(steps > GAP_FACTOR * median)
     return tuple((float(time_s[k]), float(time_s[k + 1])) for k in gaps)
 

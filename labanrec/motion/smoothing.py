@@ -183,6 +183,9 @@ class Smoothing:
         deviation_rad: Largest |command - log sample| per joint (dof,) over the window.
         deviation_rms_rad: RMS of the same, per joint (dof,).
         ee_deviation_mm: Largest end-effector deviation (mm).
+        gaps_s: (start, end) in log time of each gap in the logging inside the window
+            (longer than five median steps, as ``doctor`` counts them): the command there
+            is the smoothed path between the samples either side, not logged motion.
     """
 
     stale_dropped: int
@@ -194,6 +197,7 @@ class Smoothing:
     deviation_rms_rad: tuple[float, ...]
     ee_deviation_mm: float
     late_moved: int = 0
+    gaps_s: tuple[tuple[float, float], ...] = ()
 
     def as_dict(self) -> dict[str, object]:
         return {
@@ -206,6 +210,7 @@ class Smoothing:
             "deviation_rad": list(self.deviation_rad),
             "deviation_rms_rad": list(self.deviation_rms_rad),
             "ee_deviation_mm": self.ee_deviation_mm,
+            "gaps_s": [list(gap) for gap in self.gaps_s],
         }
 
 
@@ -550,4 +555,5 @@ def _deviation(
         deviation_rad=tuple(map(float, np.max(np.abs(error), axis=0))),
         deviation_rms_rad=tuple(map(float, np.sqrt(np.mean(error**2, axis=0)))),
         ee_deviation_mm=float(np.max(ee) * 1000.0),
+        gaps_s=tuple((a, b) for a, b in trajectory.gaps_s if b > start_s and a < end_s),
     )
