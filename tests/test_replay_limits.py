@@ -259,3 +259,31 @@ def test_a_start_pose_at_the_limits_is_refused_and_one_with_room_stays_inside(
     past = np.array([lim.q_max_rad + 1e-14, lim.q_max_rad + 2 * LIMIT_EPS])
     onto = onto_position_limits(past.copy(), lim)
     assert np.array_equal(onto[0], lim.q_max_rad) and np.array_equal(onto[1], past[1])
+
+
+def test_a_stop_after_until_past_a_position_limit_names_a_quicker_stop() -> None:
+    """Joint 1 cruising at 1.6 rad/s towards 2.885 rad (inside its 2.897 limit), cut at
+    2.2 s by --until: the stop at 0.2 of the limits coasts past the position limit. The
+    fix had named a window (--start-offset, --until), which the user had given; a slower
+    --start-speed, the only one searched, makes the stop longer. Now it names the
+    quicker stop that passes, checked."""
+    from labanrec.io.trajectory import trajectory_from_arrays
+    from labanrec.motion.playback import PreflightFailed
+
+    dt = 1 / 250
+
+    def ramp(v0: float, v1: float, duration_s: float) -> np.ndarray:
+        s = np.arange(0.0, duration_s, dt) / duration_s
+        return v0 + (v1 - v0) * (s - np.sin(2 * np.pi * s) / (2 * np.pi))
+
+    v = np.concatenate([np.zeros(50), ramp(0, 1.6, 1.0), np.full(250, 1.6),
+                        ramp(1.6, 0, 2 * 1.6 / 12.0), np.zeros(100)])  # fmt: skip
+    q = np.tile(robot.HOME_Q_RAD, (len(v), 1))
+    q[:, 0] = np.cumsum(v) * dt - np.sum(v) * dt + 2.885
+    log = trajectory_from_arrays(np.arange(len(v)) * dt, q)
+    with pytest.raises(PreflightFailed) as refused:
+        plan_replay(log, ReplayOptions(until_s=2.2))
+    assert "position" in str(refused.value) and "--start-offset" not in refused.value.fix
+    assert "--until 2.2 --start-speed 0.4" in refused.value.fix, refused.value.fix
+    plan = plan_replay(log, ReplayOptions(until_s=2.2, start_speed=0.4))
+    assert plan.stream.q_rad[:, 0].max() < robot.panda().limits.q_max_rad[0]

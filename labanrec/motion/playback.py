@@ -676,19 +676,29 @@ def _in_moves(found: Sequence[Violation], stream: CommandStream) -> bool:
     return bool(found)
 
 
-def _start_speed_fix(trajectory: JointTrajectory, options: ReplayOptions) -> str:
+def _start_speed_fix(trajectory: JointTrajectory, options: ReplayOptions,
+                     found: Sequence[Violation]) -> str:  # fmt: skip
     """The same replay with its moves slower (``--start-speed`` halved until it passes,
-    each planned whole, torques checked), or ""."""
+    each planned whole, torques checked), or, where they pass a position limit (a stop
+    after ``--until`` coasting on past it), quicker (``--start-speed`` raised in tenths up
+    to :data:`PLAN_SHARE`, a shorter stop); or ""."""
     share = options.start_speed
-    while (share := math.floor(share * 50) / 100) >= 0.01:
-        tried = replace(options, start_speed=share)
+    if any(v.quantity == "position" for v in found):
+        shares = [k / 10 for k in range(1, 10) if share < k / 10 <= PLAN_SHARE]
+        how = "the moves to the start and back, and the stops, quicker and shorter"
+    else:
+        shares = []
+        while (share := math.floor(share * 50) / 100) >= 0.01:
+            shares.append(share)
+        how = "the moves to the start and back slower"
+    for candidate in shares:
+        tried = replace(options, start_speed=candidate)
         try:
             plan_replay(trajectory, tried, suggest=False)
         except (PreflightFailed, InputError):
             continue
         return (f"labanrec replay {shlex.quote(trajectory.source)} {_options_text(tried)} "
-                "(the moves to the start and back slower; checked to pass)"
-                ).replace("  ", " ")  # fmt: skip
+                f"({how}; checked to pass)").replace("  ", " ")  # fmt: skip
     return ""
 
 
@@ -815,7 +825,7 @@ def _checked_plan(
         elif torque and (held := _held_still_fix(gravity_nm, arm)):
             fix = held
         elif _in_moves(found, planned.command) and (
-            slower := _start_speed_fix(trajectory, options)
+            slower := _start_speed_fix(trajectory, options, found)
         ):
             fix = slower
         elif torque or any(v.quantity in ("jerk", "acceleration", "velocity") for v in found):
