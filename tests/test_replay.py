@@ -220,6 +220,15 @@ def test_a_replay_longer_than_its_memory_is_refused_with_windows_that_fit(
         args = ["replay", str(shy), "-o", str(out), "--max-memory", "0.02", "--quiet"]
         assert main([*args, *window]) == 0, capsys.readouterr().err
         assert_within_limits(read_command(out))
+    # The windows keep the user's other options, so each runs as written (they had been
+    # sized for --rate 0.5 --loop 2 and named without them: another replay, in more memory)
+    asked = ["--max-memory", "0.02", "--rate", "0.5", "--loop", "2", "--return-home"]
+    assert main(["replay", str(shy), *asked, "--dry-run", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    first = err.split("each fits: labanrec replay ")[1].split(",")[0].split()[1:]
+    assert set(asked) <= set(first), first
+    assert main(["replay", str(shy), *first, "--dry-run", "--quiet"]) == 0
+    capsys.readouterr()
     with pytest.raises(InputError, match="--max-memory must be > 0"):
         ReplayOptions(memory_bytes=0)
     out.unlink()

@@ -425,9 +425,9 @@ def check_memory(trajectory: JointTrajectory, options: ReplayOptions) -> None:
     window_s = math.floor(fits_steps * DT_S * options.rate * 10) / 10
     gb = 1e9
     have = (
-        f"{budget / gb:.2f} GB available"
+        f"{budget / gb:.3g} GB available"
         if options.memory_bytes is None
-        else f"{budget / gb:.2f} GB allowed (--max-memory)"
+        else f"{budget / gb:.3g} GB allowed (--max-memory)"
     )
     if window_s < 1:
         per_s = (1.0 / options.rate / DT_S * options.loops + MOVES_STEPS) * BYTES_PER_STEP
@@ -438,17 +438,18 @@ def check_memory(trajectory: JointTrajectory, options: ReplayOptions) -> None:
             path=trajectory.source,
         )
     first_end = start + window_s
-    rest = (
-        f"--start-offset {first_end:g}"
-        if first_end + window_s >= end
-        else f"--start-offset {first_end:g} --until {first_end + window_s:g}, ..."
-    )
+
+    def windowed(start_s: float, until_s: float | None) -> str:  # the user's other options kept
+        return _options_text(replace(options, start_offset_s=start_s, until_s=until_s))
+
+    last = first_end + window_s >= end
+    rest = windowed(first_end, None if last else first_end + window_s) + ("" if last else ", ...")
     raise TooLongToReplay(
         f"too long to replay whole in the memory it may take: its command "
-        f"({options.loops * play_steps * DT_S:.0f} s at 1 kHz) needs about {needed / gb:.2f} GB, "
+        f"({options.loops * play_steps * DT_S:.0f} s at 1 kHz) needs about {needed / gb:.3g} GB, "
         f"{have}; fix: replay it in windows of {window_s:g} s of the log, each fits: "
-        f"labanrec replay {shlex.quote(trajectory.source)} --start-offset {start:g} --until "
-        f"{first_end:g}, then {rest}",
+        f"labanrec replay {shlex.quote(trajectory.source)} {windowed(start, first_end)}, "
+        f"then {rest}",
         window_s,
         path=trajectory.source,
     )
@@ -718,6 +719,8 @@ def _options_text(options: ReplayOptions) -> str:
         out.append("--from-pose " + ",".join(f"{v:g}" for v in options.from_pose_rad))
     if options.return_home:
         out.append("--return-home")
+    if options.memory_bytes is not None:
+        out.append(f"--max-memory {options.memory_bytes / 1e9:g}")
     return " ".join(out)
 
 
