@@ -629,3 +629,23 @@ def test_a_fix_reads_the_file_as_the_command_did(tmp_path: Path) -> None:
     assert _fixes_reading_as_given(text, str(fast), ["replay", str(fast)]) == text
     assert _fixes_reading_as_given(text, str(fast), ["replay", str(fast), "--robot", "fr3"]) == (
         f"fix: labanrec replay '{fast}' --robot fr3 --rate 0.5 (checked to pass)")  # fmt: skip
+
+
+def test_a_safety_stop_ends_the_progress_as_stopped_and_tells_error_from_tolerance(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A tracking tolerance angry at 1.5x exceeds: exit 1, the progress line says stopped
+    (it had said "done, 3.47 of 7.60 s"), and the error is printed with the digits that
+    tell it from the tolerance (it had read "0.0001 rad beyond 0.0001 rad")."""
+    import re
+
+    from labanrec.cli.app import main
+
+    out = tmp_path / "stopped.mcap"
+    args = ["replay", str(RECORDINGS / "angry.mcap"), "-o", str(out), "--rate", "1.5",
+            "--tracking-tolerance", "1e-4"]  # fmt: skip
+    assert main(args) == 1
+    err = capsys.readouterr().err
+    assert "replay angry: stopped at" in err and ": done," not in err, err
+    said = re.search(r"tracking error ([0-9.]+) mrad beyond the tolerance ([0-9.]+) mrad", err)
+    assert said and float(said[1]) > float(said[2]) == 0.1, err

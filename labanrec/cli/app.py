@@ -738,6 +738,8 @@ def replay(
         result = run_replay(source, target, options, topic=topic, force=force, arm=arm,
                             progress=bar,
                             on_chunk=None if viewer is None else viewer.replay_chunk)  # fmt: skip
+        if bar is not None and not result.completed:
+            bar.stop()
     whole_s = time.perf_counter() - started
     for phase in result.phases:
         click.echo(f"  {phase.name:<16} {phase.start_s:8.3f} -> {phase.end_s:8.3f} s")

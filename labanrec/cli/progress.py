@@ -37,6 +37,12 @@ class Progress:
         self.done_s = 0.0
         self.total_s = 0.0
         self._line_open = False  # a bar frame without its newline yet
+        self._stopped = False
+
+    def stop(self) -> None:
+        """The work ended early without raising (a replay's safety stop, an interrupt that
+        brought the arm to rest): the end line says stopped, not done."""
+        self._stopped = True
 
     def __call__(self, done: float, total: float) -> None:
         self.done_s, self.total_s = done, total
@@ -60,7 +66,7 @@ class Progress:
                 self._write("")
                 self._line_open = False
         elif self.started:
-            if finished:
+            if finished and not self._stopped:
                 self._write(f"{self.label}: done, {self.done_s:.2f} of {self.total_s:.2f} s")
             else:
                 self._write(f"{self.label}: stopped at {self.done_s:.2f} of {self.total_s:.2f} s")

@@ -1583,7 +1583,10 @@ class PlaybackSim:
         if i % STOP_CHECK_STEPS == 0:
             error = float(np.max(np.abs(q_arm - q_cmd)))
             if error > tolerance_rad:
-                return f"tracking error {error:.4f} rad beyond {tolerance_rad} rad at {at}"
+                # in mrad, to the digits that tell the error from the tolerance (":.4f"
+                # had printed 0.0001 rad beyond 0.00012 rad)
+                return (f"tracking error {error * 1000:.4g} mrad beyond the tolerance "
+                        f"{tolerance_rad * 1000:.4g} mrad at {at}")  # fmt: skip
             if np.any(np.abs(dq_arm) > lim.dq_max_rad_s):
                 return f"velocity limit reached at {at}"
         return ""
