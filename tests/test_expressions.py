@@ -102,6 +102,26 @@ def test_load_from_toml_yaml_json(tmp_path: Path) -> None:
     assert timid.is_hesitant and timid.shape.directional is not None
 
 
+def test_a_file_taking_a_built_in_name_with_other_settings_is_refused(tmp_path: Path) -> None:
+    """An expression file named "happy" with shy's settings: refused, naming the file (its
+    take had been read as happy everywhere: info's "Expression: Happy", and --expect happy
+    checked it against the built-in's settings). The built-in's own settings under its
+    name load, as the built-in."""
+    happy = BUILTIN_EXPRESSIONS["happy"]
+    same = {"name": "happy", "effort": {k: v.value for k, v in vars(happy.effort).items()},
+            "shape": {"form": happy.shape.form.value},
+            "waypoints": dict(zip("ABC", happy.line_params, strict=True))}  # fmt: skip
+    (tmp_path / "happy.json").write_text(json.dumps(same))
+    loaded = load_expression_file(tmp_path / "happy.json")
+    assert (loaded.effort, loaded.shape, loaded.line_params) == (
+        happy.effort, happy.shape, happy.line_params)  # fmt: skip
+    fake = tmp_path / "fake.json"
+    fake.write_text(json.dumps({**GOOD, "name": "happy"}))
+    with pytest.raises(ExpressionError, match="name 'happy' is a built-in expression's") as err:
+        load_expression_file(fake)
+    assert err.value.path == str(fake)
+
+
 def test_a_key_given_twice_is_refused(tmp_path: Path) -> None:
     """YAML and JSON keep the last of a key given twice, unsaid (TOML refuses it): a file
     with 'time' twice is refused, naming the key (YAML its line)."""

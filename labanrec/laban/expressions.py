@@ -418,9 +418,17 @@ def load_expression_file(path: str | Path) -> Expression:
     if problem is not None:  # a YAML document of aliases to aliases, say
         raise ExpressionError(problem, path=path)
     try:
-        return expression_from_dict(data)
+        expression = expression_from_dict(data)
     except ExpressionError as exc:
         raise ExpressionError(exc.message, path=path) from None
+    builtin = BUILTIN_EXPRESSIONS.get(expression.name)
+    settings = (expression.effort, expression.shape, expression.line_params)
+    if builtin is not None and settings != (builtin.effort, builtin.shape, builtin.line_params):
+        # annotate, --expect and info would read the take as the built-in one's, and
+        # (--expect NAME) check it against the built-in's settings
+        raise ExpressionError(f"name {expression.name!r} is a built-in expression's, with other "
+                              "settings: give yours a name of its own", path=path)  # fmt: skip
+    return expression
 
 
 def get_expression(name_or_path: str) -> Expression:
