@@ -196,6 +196,21 @@ def test_a_log_of_another_format_is_refused_naming_its_import(
     assert capsys.readouterr().out.splitlines()[0].endswith(": 1 problem")
 
 
+def test_the_import_hint_names_an_output_not_taken(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """happy.csv exported from the happy.mcap beside it: the hint had named happy.mcap,
+    and import, run as named, refused to overwrite it. It names a free name, and works."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["export", str(RECORDINGS / "happy.mcap"), "--to", "csv", "-o", "happy.csv"]) == 0
+    (tmp_path / "happy.mcap").write_bytes((RECORDINGS / "happy.mcap").read_bytes())
+    capsys.readouterr()
+    assert main(["annotate", "happy.csv"]) == 2
+    command = capsys.readouterr().err.strip().split("import it first (", 1)[1].removesuffix(")")
+    assert command == "labanrec import happy.csv -o happy.imported.mcap", command
+    assert main(command.split()[1:]) == 0
+
+
 def test_a_damaged_summary_section_is_a_problem(tmp_path: Path) -> None:
     """A bit flipped in the summary section (its statistics, indexes): doctor had called
     the file clean (exit 0), its summary CRC unchecked, and info then could not read it."""

@@ -1048,8 +1048,13 @@ def _import_hint(exc: NotMcapError) -> str:
     if found is None:
         return ""
     stem = path.name.split(".")[0] or "log"
+    # a name not taken here (happy.mcap beside happy.csv is often the take it was
+    # exported from: the hint had named it, and import refused to overwrite it)
+    names = (f"{stem}.mcap", f"{stem}.imported.mcap",
+             *(f"{stem}.imported-{k}.mcap" for k in range(2, 100)))  # fmt: skip
+    target = next((n for n in names if not Path(n).exists()), names[-1])
     return (f"; it reads as {found}: import it first (labanrec import {shlex.quote(str(path))} "
-            f"-o {shlex.quote(stem + '.mcap')})")  # fmt: skip
+            f"-o {shlex.quote(target)})")  # fmt: skip
 
 
 READING_OPTIONS = ("--topic", "--robot", "--ee-frame", "--limits")
