@@ -187,6 +187,20 @@ def test_a_thresholds_file_that_cannot_be_read_is_one_line(
     assert line.startswith(f"labanrec: error: {table}: ") and error in line, line
 
 
+def test_thresholds_that_find_no_movement_are_named_not_the_recording(
+    shy: Path, tmp_path: Path
+) -> None:
+    """stop_speed_ratio 1.0 (every sample a stop): the error had blamed the take ("the end
+    effector does not move"); it names the thresholds given."""
+    table = tmp_path / "th.toml"
+    table.write_text("stop_speed_ratio = 1.0\n")
+    proc = _run(str(shy), "--thresholds", str(table), "--no-write")
+    assert proc.returncode == 2
+    line = _one_line(proc)
+    assert "no movement found with the thresholds given (stop_speed_ratio 1)" in line, line
+    assert "does not move" not in line
+
+
 def _write_joint_file(path: Path, names, q, stamps_ns) -> None:  # type: ignore[no-untyped-def]
     with RecordingWriter(path) as writer:
         writer.write_joint_states("/joint_states", stamps_ns, names, q)

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -766,6 +766,14 @@ def annotate_trajectory(
                      f"{missed}): movements found between stops")  # fmt: skip
     movements = split.movements
     if not movements:
+        if thresholds != DEFAULT_THRESHOLDS and segment(kin, DEFAULT_THRESHOLDS).movements:
+            # the given thresholds find none where the table's do: say so, not "still"
+            given = ", ".join(f"{f.name} {getattr(thresholds, f.name):g}"
+                                for f in fields(Thresholds)
+                                if getattr(thresholds, f.name) != getattr(DEFAULT_THRESHOLDS,
+                                                                          f.name))  # fmt: skip
+            raise InputError(f"no movement found{where} with the thresholds given ({given}), "
+                             "where the table's find some", path=trajectory.source)  # fmt: skip
         raise InputError(f"the end effector does not move{where} (no movement found)",
                          path=trajectory.source)  # fmt: skip
     reports = tuple(_movement_report(kin, m) for m in movements)
