@@ -649,3 +649,31 @@ def test_a_safety_stop_ends_the_progress_as_stopped_and_tells_error_from_toleran
     assert "replay angry: stopped at" in err and ": done," not in err, err
     said = re.search(r"tracking error ([0-9.]+) mrad beyond the tolerance ([0-9.]+) mrad", err)
     assert said and float(said[1]) > float(said[2]) == 0.1, err
+
+
+def test_a_stop_that_would_make_contact_names_a_quicker_stop_that_does_not(
+    tmp_path: Path,
+) -> None:
+    """A log swinging joints 4 and 6 through a self-contact, cut by --until 2.5 just
+    before it: the stop at 0.2 of the limits coasts on into the contact (the finger on
+    link 2). The refusal had named no fix; it names the quicker stop that keeps clear,
+    checked, and that replays."""
+    from dataclasses import replace as replaced
+
+    from labanrec.errors import CheckFailed
+
+    from .imperfect_logs import write_log
+
+    t = np.arange(0.0, 4.6 + 1e-9, 0.01)
+    s = np.clip((t - 0.3) / 4.0, 0.0, 1.0)
+    home = robot.HOME_Q_RAD
+    q = home + (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None] * np.array([0, 0, 0, -0.7, 0, -1.5, 0])
+    log = write_log(tmp_path / "collide.mcap", t, q)
+    options = ReplayOptions(until_s=2.5, rate=1.3, dry_run=True)
+    with pytest.raises(CheckFailed, match="the come to rest would collide") as refused:
+        replay(log, None, options)
+    fixed = re.search(r"--start-speed ([0-9.]+) \(the moves and stops quicker", str(refused.value))
+    assert fixed, refused.value
+    quicker = replaced(options, start_speed=float(fixed[1]), dry_run=False)
+    replay(log, tmp_path / "x.mcap", quicker)
+    assert_within_limits(read_command(tmp_path / "x.mcap"))

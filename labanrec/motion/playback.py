@@ -871,8 +871,14 @@ def check_collision_free(
     if found is None:
         return
     where, log_s = found
-    if log_s is None:
-        raise CheckFailed(where, path=trajectory.source)
+    if log_s is None:  # a move or a stop: a quicker, shorter one may keep clear
+        quicker = [k / 10 for k in range(1, 10) if options.start_speed < k / 10 <= PLAN_SHARE]
+        free = _first_free(sim, trajectory, [replace(options, start_speed=s) for s in quicker])
+        if free is None:
+            raise CheckFailed(where, path=trajectory.source)
+        raise CheckFailed(f"{where}: fix: labanrec replay {shlex.quote(trajectory.source)} "
+                          f"{_options_text(free)} (the moves and stops quicker and shorter; "
+                          "checked to make no contact)", path=trajectory.source)  # fmt: skip
     fix = _window_fix(sim, plan, trajectory, options, log_s)
     raise CheckFailed(f"{where}: {fix}", path=trajectory.source)
 
