@@ -118,6 +118,15 @@ def test_existing_output_needs_force(shy: Path) -> None:
     assert _run(str(shy), "--force").returncode == 0
 
 
+def test_an_output_that_is_the_input_is_named_so_not_sent_to_force(shy: Path) -> None:
+    """``-o`` the input itself: the refusal says so (it had said "use --force", which was
+    then refused as the input)."""
+    proc = _run(str(shy), "-o", str(shy))
+    assert proc.returncode == 2
+    line = _one_line(proc)
+    assert "the output would overwrite the input" in line and "--force" not in line, line
+
+
 def test_thresholds_override(shy: Path, tmp_path: Path) -> None:
     """A thresholds file overrides the table: an absurd Time threshold flips the label."""
     table = tmp_path / "th.toml"

@@ -1687,3 +1687,26 @@ def test_an_export_under_the_import_floor_says_import_will_not_read_it(tmp_path:
     ran = run("export", str(SHY), "--to", "csv", "--rate", named.group(1), "-o", str(dense))
     assert ran.returncode == 0 and "will not read" not in ran.stdout, ran.stdout
     assert run("import", str(dense), "-o", str(tmp_path / "r10.mcap")).returncode == 0
+
+
+def test_an_export_never_overwrites_or_deletes_its_input(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The input named another way (../dir/in.mcap, a link to it) had been taken for another
+    file: ``--to ros2-trajectory --force`` turned a 3.8 MB recording into a 26 kB goal. A
+    bag folder holding the input had been replaced whole by ``--to rosbag2 --force``,
+    deleting the input. Each is refused (exit 2), the input unchanged."""
+    folder = tmp_path / "w"
+    folder.mkdir()
+    take = folder / "in.mcap"
+    take.write_bytes(SHY.read_bytes())
+    (folder / "sym.mcap").symlink_to(take)
+    before = take.read_bytes()
+    monkeypatch.chdir(folder)
+    cases = [("in.mcap", "../w/in.mcap", "ros2-trajectory"),
+             ("sym.mcap", "in.mcap", "ros2-trajectory"),
+             ("in.mcap", ".", "rosbag2"), ("in.mcap", "../w", "rosbag2")]  # fmt: skip
+    for source, out, fmt in cases:
+        with pytest.raises(InputError, match=r"the output (would overwrite|folder holds) the"):
+            export_recording(source, fmt, out, force=True)
+        assert take.read_bytes() == before, (source, out)

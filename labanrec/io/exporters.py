@@ -451,9 +451,15 @@ def export_recording(
                          path=output)  # fmt: skip
     if fmt in ("csv", "npz") and output.suffix.lower() != f".{fmt}":
         raise InputError(f"a {fmt} export is written as .{fmt}: name it so", path=output)
-    _check_target(output, force, folder=fmt == "rosbag2")
-    if output.absolute() == path.absolute():
+    # The input first (a hint to --force would then be refused), by the files themselves:
+    # ../dir/in.mcap or a link to it had been taken for another file and overwritten.
+    if output.resolve() == path.resolve():
         raise InputError("the output would overwrite the input; choose another -o", path=output)
+    if fmt == "rosbag2" and path.resolve().is_relative_to(output.resolve()):
+        # --force replaces the bag folder whole: the input in it had been deleted
+        raise InputError("the output folder holds the input, which replacing it would delete; "
+                         "choose another -o", path=output)  # fmt: skip
+    _check_target(output, force, folder=fmt == "rosbag2")
     recording = read_recording(path, topic=topic, arm=arm)
     if fmt == "ros2-trajectory" and rate_hz is None:
         rate_hz = TRAJECTORY_RATE_HZ

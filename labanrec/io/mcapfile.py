@@ -1662,8 +1662,9 @@ def check_derived_output(source: Path | str, output: Path | str, *, force: bool)
         InputError: naming the output.
     """
     output = Path(output)
-    if output.exists() and not force:
-        raise OutputExistsError("exists (use --force to overwrite, or -o)", path=output)
+    # The input first: "use --force" for the input itself would then be refused.
     if output.resolve() == Path(source).resolve():
         raise InputError("the output would overwrite the input; choose another -o", path=output)
+    if output.exists() and not force:
+        raise OutputExistsError("exists (use --force to overwrite, or -o)", path=output)
     return output
