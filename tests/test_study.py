@@ -278,6 +278,19 @@ def test_cli_simulate_then_analyze(tmp_path: Path, capsys: pytest.CaptureFixture
     assert (tmp_path / "r" / "report.md").exists() and (tmp_path / "r" / "vad.png").exists()
     assert main(["study", "analyze", str(answers), "-o", str(tmp_path / "r")]) == 2
     assert "exists" in capsys.readouterr().err
+    # Answers saved as scores.csv, a lexicon as vad.csv, in the output folder: refused, with
+    # --force too (--force had replaced both by result tables, the raw answers lost).
+    kept = tmp_path / "r" / "scores.csv"
+    kept.write_text(answers.read_text())
+    words = tmp_path / "r" / "vad.csv"
+    words.write_text(LEXICON)
+    before = kept.read_bytes(), words.read_bytes()
+    for args in (["--lexicon", str(words)], []):
+        assert main(["study", "analyze", str(kept), *args, "-o", str(tmp_path / "r"),
+                     "--force"]) == 2  # fmt: skip
+        err = capsys.readouterr().err
+        assert "is an input of this run" in err, err
+        assert (kept.read_bytes(), words.read_bytes()) == before
 
 
 @pytest.mark.parametrize(

@@ -78,7 +78,8 @@ def analyze(
     words = load_lexicon(lexicon) if lexicon is not None else None
     videos = load_order_sheet(order_sheet) if order_sheet is not None else None
     result = run_analyze(read_answers(answers, videos), words)
-    written = write_outputs(result, folder, force=force)
+    given = [p for p in (answers, lexicon, order_sheet) if p is not None]
+    written = write_outputs(result, folder, force=force, inputs=given)
     for line in summary_lines(result):
         click.echo(line)
     if result.coverage is not None:

@@ -152,16 +152,19 @@ def _csv_text(frame: pd.DataFrame, result: StudyResult) -> str:
     return (f"# {banner(result)}\n" + text) if result.answers.simulated else text
 
 
-def write_outputs(result: StudyResult, folder: str | Path, *, force: bool = False) -> list[Path]:
+def write_outputs(result: StudyResult, folder: str | Path, *, force: bool = False,
+                  inputs: Sequence[str | Path] = ()) -> list[Path]:  # fmt: skip
     """Write the report, the tables and the figures into ``folder`` (each file whole, or not
     at all: a temporary file, then rename).
 
     A study output this run does not write (the VAD files of an earlier run with a
     lexicon) counts as in the way too: with ``force`` it is removed, so the folder holds
-    one run's results only.
+    one run's results only. An output name that is one of ``inputs`` (the answers, the
+    lexicon, the order sheet) is refused, ``force`` or not.
 
     Raises:
         OutputExistsError: a file exists and ``force`` is False (checked before any is written).
+        InputError: an output would overwrite (or remove) an input.
     """
     pd = pandas()
     folder = Path(folder)
@@ -170,6 +173,11 @@ def write_outputs(result: StudyResult, folder: str | Path, *, force: bool = Fals
     valued = result.coverage is not None and bool(result.values["measure"].isin(AXES).any())
     names = list(OUTPUTS) + (list(VAD_OUTPUTS) if valued else [])  # no label valued: none
     ours = [folder / n for n in (*OUTPUTS, *VAD_OUTPUTS)]
+    read = {Path(p).resolve() for p in inputs}
+    for target in ours:  # answers saved as scores.csv in -o: --force had replaced them
+        if target.resolve() in read:
+            raise InputError("is an input of this run, and a study output's name: the run "
+                             "would overwrite it; choose another -o", path=target)  # fmt: skip
     if not force:
         for target in ours:
             if target.exists():
