@@ -1018,3 +1018,30 @@ def test_an_output_that_is_no_regular_file_is_refused_even_with_force(tmp_path: 
         RecordingWriter(fifo, force=True)
     assert stat.S_ISFIFO(fifo.lstat().st_mode)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe.mcap"]
+
+
+def test_the_study_plot_and_render_outputs_are_never_written_through_a_fifo(
+    tmp_path: Path,
+) -> None:
+    """study simulate, plot and render (its videos and its order sheet) had replaced a FIFO
+    or a device node at their output by a regular file with --force (a run as root had
+    replaced /dev/full); they refuse it as every other output does."""
+    from labanrec.study.simulate import SimulationConfig, simulate
+    from labanrec.viz.plot import plot
+    from labanrec.viz.render import RenderOptions, render, render_survey
+
+    from .conftest import RECORDINGS
+
+    cases = {
+        "answers.csv": lambda p: simulate(SimulationConfig(), p, force=True),
+        "figure.png": lambda p: plot([RECORDINGS / "shy.mcap"], p, force=True),
+        "video.mp4": lambda p: render([RECORDINGS / "shy.mcap"], p, RenderOptions(), force=True),
+    }
+    shy, look = [RECORDINGS / "shy.mcap"], RenderOptions()
+    cases["sv-order.csv"] = lambda p: render_survey(shy, p.with_name("sv.mp4"), 1, look, force=True)
+    for name, write in cases.items():
+        fifo = tmp_path / name
+        os.mkfifo(fifo)
+        with pytest.raises(InputError, match="not a regular file"):
+            write(fifo)
+        assert stat.S_ISFIFO(fifo.lstat().st_mode), name

@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from labanrec.errors import InputError, OutputExistsError
+from labanrec.errors import InputError
+from labanrec.io.mcapfile import check_output_path
 from labanrec.study.answers import LABEL_ITEM, SCALES, SIMULATED_MARK
 
 OWN_WORD_SHARE = 0.8
@@ -192,8 +193,7 @@ def simulate(config: SimulationConfig, output: str | Path, *, force: bool = Fals
         InputError: a setting is out of range, the file cannot be written.
     """
     output = Path(output)
-    if output.exists() and not force:
-        raise OutputExistsError("exists; pass --force to overwrite it", path=output)
+    check_output_path(output, force, what="an answers CSV")  # never a device, even --force
     rows = simulate_rows(config)
     effects = (
         "; ".join(

@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from labanrec.errors import InputError, OutputExistsError
+from labanrec.errors import InputError
+from labanrec.io.mcapfile import check_output_path
 from labanrec.laban.annotate import annotate_trajectory
 from labanrec.robot import workspace
 from labanrec.robot.arm import Arm
@@ -151,8 +152,7 @@ def plot(paths: list[str | Path], output: str | Path, *, force: bool = False,
         raise InputError("no file to plot")
     if output.suffix.lower() != ".png":
         raise InputError("the figure is written as PNG: name it .png", path=output)
-    if output.exists() and not force:
-        raise OutputExistsError("exists; pass --force to overwrite it", path=output)
+    check_output_path(output, force, what="a PNG")  # never a device, even --force
     fig = figure([plot_data(p, topic, (measured or {}).get(Path(p)), arm) for p in paths])
     temp = output.with_name(f".{output.name}.{secrets.token_hex(4)}.tmp")
     try:

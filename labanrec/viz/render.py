@@ -40,7 +40,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from labanrec.errors import InputError, LabanrecError, OutputExistsError
+from labanrec.errors import InputError, LabanrecError
+from labanrec.io.mcapfile import check_output_path
 from labanrec.io.recording import Recording, read_recording, sha256_of
 from labanrec.robot.arm import Arm
 from labanrec.sim import scene
@@ -364,10 +365,7 @@ def grid_shape(count: int) -> tuple[int, int]:
 def _check_target(path: Path, force: bool) -> None:
     if path.suffix.lower() != ".mp4":
         raise InputError("the video is written as MP4: name it .mp4", path=path)
-    if path.exists() and not force:
-        raise OutputExistsError("exists; pass --force to overwrite it", path=path)
-    if not path.parent.is_dir():
-        raise InputError("its folder does not exist", path=path)
+    check_output_path(path, force, what="a video")  # never a device, even --force
 
 
 def _encode(frames: Any, path: Path, width_px: int, height_px: int, fps: float) -> int:
@@ -568,8 +566,7 @@ def render_survey(
     _check_target(output, True)
     videos, sheet = order_outputs(output, len(paths))
     for target in [*videos, sheet]:
-        if target.exists() and not force:
-            raise OutputExistsError("exists; pass --force to overwrite it", path=target)
+        check_output_path(target, force, what="a survey file")
     _ffmpeg()
     recordings = _read_all(paths, topic, arm)
     order = presentation_order(len(recordings), seed)
