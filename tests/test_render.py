@@ -180,6 +180,32 @@ def test_survey_order_and_sheet(tmp_path: Path) -> None:
     assert {tuple(presentation_order(6, s)) for s in range(5)} != {tuple(range(6))}
 
 
+def test_an_interrupted_survey_leaves_the_set_it_replaces_whole(tmp_path: Path) -> None:
+    """A survey re-rendered with another seed and interrupted in its second video: the
+    earlier set (videos and sheet) is as it was and nothing staged is left (the first
+    videos had been rewritten under the old sheet, which then named other stimuli for
+    them). Completed, the new set and its sheet replace the old together."""
+    files = [RECORDINGS / f"{n}.mcap" for n in ("happy", "sad", "spoke-like-hesitant")]
+    options = RenderOptions(width_px=64, height_px=48, fps=1.0)
+    out = tmp_path / "survey.mp4"
+    render_survey(files, out, seed=1, options=options)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    first = expected_frames(files[presentation_order(3, 2)[0]], 1.0)
+
+    def interrupt(done: float, total: float) -> None:
+        if done > first + 2:  # inside the second video
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        render_survey(files, out, seed=2, options=options, force=True, progress=interrupt)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    sheet = render_survey(files, out, seed=2, options=options, force=True)
+    with open(sheet.path) as stream:
+        sources = [row["source"] for row in csv.DictReader(stream)]
+    assert sources == [str(files[i]) for i in presentation_order(3, 2)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(before)
+
+
 def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "v.mp4"
     args = ["render", str(RECORDINGS / "angry.mcap"), "-o", str(out), "--size", "64x48"]

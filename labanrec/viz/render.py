@@ -24,6 +24,7 @@ import os
 if not os.environ.get("MUJOCO_GL"):
     os.environ["MUJOCO_GL"] = "egl"
 
+import contextlib
 import csv
 import io
 import math
@@ -31,7 +32,7 @@ import secrets
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -373,6 +374,8 @@ def _encode(frames: Any, path: Path, width_px: int, height_px: int, fps: float) 
     ffmpeg = _ffmpeg()
     temp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
     count = 0
+    writer = None
+    closed = False
     try:
         writer = ffmpeg.write_frames(
             str(temp),
@@ -408,6 +411,7 @@ def _encode(frames: Any, path: Path, width_px: int, height_px: int, fps: float) 
             writer.send(np.ascontiguousarray(frame))
             count += 1
         writer.close()
+        closed = True
         # imageio-ffmpeg does not check ffmpeg's exit status: a write that failed at the
         # end (a full disk, a file-size limit) leaves a short file behind. Count it.
         try:
@@ -424,6 +428,12 @@ def _encode(frames: Any, path: Path, width_px: int, height_px: int, fps: float) 
         detail = str(exc).strip().splitlines()
         raise InputError(f"ffmpeg failed: {detail[-1] if detail else exc}", path=path) from None
     finally:
+        if writer is not None and not closed:
+            # Killed, not closed: closed (as the generator is when collected), ffmpeg
+            # finishes the file, and its faststart pass re-creates it by name after it is
+            # removed here (an interrupt had left the partial video behind).
+            with contextlib.suppress(BaseException):
+                writer.throw(KeyboardInterrupt)
         temp.unlink(missing_ok=True)
     return count
 
@@ -571,6 +581,31 @@ def render_survey(
     recordings = _read_all(paths, topic, arm)
     order = presentation_order(len(recordings), seed)
     counts = [len(_frame_times(r.trajectory.duration_s, options.fps)) for r in recordings]
+    # The set is written all or nothing: each video and the sheet under a staging name,
+    # renamed once all are done, the old sheet removed first (an interrupted re-render had
+    # left new videos under an old sheet that named other stimuli for them).
+    token = secrets.token_hex(4)
+    staged = [p.with_name(f".{p.name}.{token}.part") for p in (*videos, sheet)]
+    try:
+        results = _survey_videos(recordings, order, staged[:-1], options, counts, progress)
+        _write_sheet(staged[-1], recordings, order, videos)
+        sheet.unlink(missing_ok=True)  # an old one never describes new videos
+        for part, target in zip(staged, (*videos, sheet), strict=True):
+            os.replace(part, target)
+    except OSError as exc:
+        raise InputError(f"cannot write the survey: {exc.strerror or exc}", path=sheet) from None
+    finally:
+        for part in staged:
+            part.unlink(missing_ok=True)
+    done = tuple(replace(r, path=v) for r, v in zip(results, videos, strict=True))
+    return OrderSheet(sheet, seed, done)
+
+
+def _survey_videos(
+    recordings: Sequence[Recording], order: list[int], targets: Sequence[Path],
+    options: RenderOptions, counts: Sequence[int], progress: Progress | None,
+) -> list[RenderResult]:  # fmt: skip
+    """The survey's videos, one per recording in presentation ``order``, to ``targets``."""
     total = sum(counts)
     results: list[RenderResult] = []
     for position, index in enumerate(order):
@@ -580,7 +615,14 @@ def render_survey(
             if progress is not None:
                 progress(before + k, total)
 
-        results.append(_video([recordings[index]], videos[position], options, step))
+        results.append(_video([recordings[index]], targets[position], options, step))
+    return results
+
+
+def _write_sheet(path: Path, recordings: Sequence[Recording], order: list[int],
+                 videos: Sequence[Path]) -> None:  # fmt: skip
+    """The order sheet, to ``path`` (its staging name): each position's video, the stimulus
+    it shows and its source."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(["position", "video", "stimulus", "source", "source_sha256"])
@@ -591,14 +633,4 @@ def render_survey(
         writer.writerow(
             [position + 1, videos[position].name, stimulus, str(rec.path), sha256_of(rec.path)]
         )
-    temp = sheet.with_name(f".{sheet.name}.{secrets.token_hex(4)}.tmp")
-    try:
-        temp.write_text(buffer.getvalue())
-        os.replace(temp, sheet)
-    except OSError as exc:
-        raise InputError(
-            f"cannot write the order sheet: {exc.strerror or exc}", path=sheet
-        ) from None
-    finally:
-        temp.unlink(missing_ok=True)
-    return OrderSheet(sheet, seed, tuple(results))
+    path.write_text(buffer.getvalue())
