@@ -677,3 +677,23 @@ def test_a_stop_that_would_make_contact_names_a_quicker_stop_that_does_not(
     quicker = replaced(options, start_speed=float(fixed[1]), dry_run=False)
     replay(log, tmp_path / "x.mcap", quicker)
     assert_within_limits(read_command(tmp_path / "x.mcap"))
+
+
+def test_an_interrupt_as_the_log_writer_starts_leaves_no_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C landing as the replay log's worker thread starts (Thread.start waits for it)
+    had left the log's empty temporary file behind (1 run in 20 interrupted after 1 s)."""
+    import threading
+
+    from labanrec.io.recording import read_recording
+    from labanrec.motion.replay_file import ReplayLogWriter
+
+    def interrupted(self: threading.Thread) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(threading.Thread, "start", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        ReplayLogWriter(read_recording(RECORDINGS / "shy.mcap"), tmp_path / "out.mcap",
+                        ReplayOptions(), force=False)  # fmt: skip
+    assert list(tmp_path.iterdir()) == []

@@ -113,17 +113,17 @@ class ReplayLogWriter:
                  force: bool) -> None:  # fmt: skip
         self._source, self._options = source, options
         self._writer = RecordingWriter(output, force=force)
-        try:
+        try:  # all of it: an interrupt as the worker starts had left the empty temporary file
             self._blocks = BlockWriter(self._writer, CONTROL_RATE_HZ, DT_S, source.arm)
+            self._queue: queue.SimpleQueue[LoggedRows | None] = queue.SimpleQueue()
+            self._error: BaseException | None = None
+            self._started = False
+            self._thread = threading.Thread(target=self._drain, name="labanrec-replay-log",
+                                            daemon=True)  # fmt: skip
+            self._thread.start()
         except BaseException:
             self._writer.abort()
             raise
-        self._queue: queue.SimpleQueue[LoggedRows | None] = queue.SimpleQueue()
-        self._error: BaseException | None = None
-        self._started = False
-        self._thread = threading.Thread(target=self._drain, name="labanrec-replay-log",
-                                        daemon=True)  # fmt: skip
-        self._thread.start()
 
     def rows(self, block: LoggedRows) -> None:
         """Queue rows for writing (they must follow the last ones; not copied, so not to
