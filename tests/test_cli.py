@@ -262,3 +262,20 @@ def test_info_of_a_retimed_take_says_the_effort_it_was_retimed_to(tmp_path: Path
     assert "time sustained (retimed; recorded sudden)" in effort and "flow free" in effort
     plain = run("info", str(RECORDINGS / "happy.mcap")).stdout
     assert "time sudden" in plain and "retimed" not in plain
+
+
+def test_an_output_ending_in_a_slash_is_a_folder_never_a_file(tmp_path: Path) -> None:
+    """``-o newdir/`` had written a file named ``newdir`` for every command. A file output
+    refuses it; record and import, whose -o may be a folder, refuse one that does not
+    exist. Exit 2, one line, nothing written."""
+    shy = str(RECORDINGS / "shy.mcap")
+    out = f"{tmp_path / 'newdir'}/"
+    for args, said in ((["annotate", shy], "names a folder"),
+                       (["retime", shy, "--speed", "0.5"], "names a folder"),
+                       (["replay", shy], "names a folder"),
+                       (["record", "shy"], "no such folder"),
+                       (["import", shy], "no such folder")):  # fmt: skip
+        ran = run(*args, "-o", out)
+        assert ran.returncode == 2 and said in ran.stderr, (args, ran.stderr)
+        assert len(ran.stderr.strip().splitlines()) == 1, ran.stderr
+        assert list(tmp_path.iterdir()) == [], args

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import click
 
 from labanrec.cli.arm_options import arm_from_options, robot_options
+from labanrec.cli.output_path import OutputPath
 from labanrec.cli.progress import on_terminal, progress, steps
 from labanrec.errors import CheckFailed, InputError, LabanrecError, NotMcapError, PlanningError
 
@@ -151,7 +152,7 @@ def cli(debug: bool) -> None:
 @click.option(
     "-o",
     "--output",
-    type=click.Path(path_type=Path),
+    type=OutputPath(folder_ok=True),
     help="MCAP file to write (default: EXPRESSION.mcap); the folder for `record all`.",
 )
 @click.option(
@@ -337,7 +338,7 @@ def info(
 @click.option(
     "-o",
     "--output",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutputPath(),
     help="Annotated MCAP to write (default: FILE's stem + .annotated.mcap).",
 )
 @click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
@@ -421,7 +422,7 @@ def annotate(
 @click.option(
     "-o",
     "--output",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutputPath(),
     help="MCAP to write (default: FILE's stem + .retimed.mcap).",
 )
 @click.option(
@@ -601,7 +602,7 @@ def _note_what_it_reads(target: Path, *, flow_asked: bool, time_asked: bool,
 @click.option(
     "-o",
     "--output",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutputPath(),
     help="Replay log to write (default: FILE's stem + .replay.mcap).",
 )
 @click.option("--rate", type=float, default=1.0, show_default=True, help="Playback speed factor.")
@@ -818,7 +819,7 @@ def _stopping_the_simulation() -> Iterator[None]:
 @click.option(
     "-o",
     "--output",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutputPath(),
     help="Recovered MCAP to write (default: FILE's stem + .recovered.mcap).",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
@@ -872,7 +873,7 @@ def doctor(file: Path, as_json: bool) -> None:
 @click.option(
     "-o",
     "--output",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutputPath(),
     default=Path("labanrec-plot.png"),
     show_default=True,
     help="PNG to write.",

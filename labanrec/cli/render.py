@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 
 from labanrec.cli.arm_options import arm_from_options, robot_options
+from labanrec.cli.output_path import OutputPath
 from labanrec.errors import InputError
 
 
@@ -46,7 +47,7 @@ def progress_bar(label: str) -> Callable[[int, int], None] | None:
 @click.option(
     "-o",
     "--output",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutputPath(),
     required=True,
     help="MP4 to write (with --order random: the stem of OUT-01.mp4... and OUT-order.csv).",
 )

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from labanrec.cli.output_path import OutputPath
 from labanrec.errors import InputError
 
 
@@ -95,7 +96,7 @@ def analyze(
 @click.option(
     "-o",
     "--output",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutputPath(),
     required=True,
     help="Answers CSV to write.",
 )

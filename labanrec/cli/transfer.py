@@ -12,6 +12,7 @@ from typing import Any
 import click
 
 from labanrec.cli.arm_options import arm_from_options, robot_options
+from labanrec.cli.output_path import OutputPath
 
 FORMATS_IN = ("rosbag2", "rosbag1", "mcap", "csv", "tsv", "json", "npy", "npz", "hdf5")
 FORMATS_OUT = ("csv", "npz", "ros2-trajectory", "rosbag2")
@@ -25,7 +26,7 @@ larger than this cannot be given to ``ros2 action send_goal`` as ``"$(cat FILE)"
 @click.option(
     "-o",
     "--output",
-    type=click.Path(path_type=Path),
+    type=OutputPath(folder_ok=True),
     help="MCAP to write, or a folder (one file per demonstration with --episode all). "
     "Default: SRC's stem + .mcap beside it (.imported.mcap for an MCAP source).",
 )
