@@ -1525,6 +1525,8 @@ def test_a_rosbag2_export_replaces_a_bag_only(tmp_path: Path) -> None:
     ran = run("export", shy, "--to", "rosbag2", "-o", str(thesis), "--force")
     assert ran.returncode == 2 and "is a folder but no rosbag2 bag" in ran.stderr, ran.stderr
     assert (thesis / "paper.tex").read_text() == "x" and (thesis / "figs").is_dir()
+    ran = run("export", shy, "--to", "rosbag2", "-o", str(thesis))  # not sent to --force
+    assert "is a folder but no rosbag2 bag" in ran.stderr and "--force" not in ran.stderr
     bag = tmp_path / "bag"
     assert run("export", shy, "--to", "rosbag2", "-o", str(bag)).returncode == 0
     assert run("export", shy, "--to", "rosbag2", "-o", str(bag), "--force").returncode == 0

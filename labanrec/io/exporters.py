@@ -283,8 +283,7 @@ def _check_target(output: Path, force: bool, *, folder: bool = False) -> None:
                          "(the folder holds metadata.yaml and the storage file)",
                          path=output)  # fmt: skip
     if output.exists() or output.is_symlink():
-        if not force:
-            raise OutputExistsError("already exists; pass --force to overwrite it", path=output)
+        # What --force would not replace first (naming --force for it had been a dead end).
         if output.is_dir() != folder:
             kind = "a folder" if output.is_dir() else "a file"
             raise InputError(f"is {kind}; not replaced by an export", path=output)
@@ -292,6 +291,8 @@ def _check_target(output: Path, force: bool, *, folder: bool = False) -> None:
             # --force replaces a bag, never another folder (it had been removed whole).
             raise InputError(f"is a folder but no rosbag2 bag ({why}); not replaced by an "
                              "export: give -o a new folder", path=output)  # fmt: skip
+        if not force:
+            raise OutputExistsError("already exists; pass --force to overwrite it", path=output)
     parent = output.absolute().parent
     if parent.exists() and not parent.is_dir():
         raise InputError("is a file, not a folder to write the output in", path=parent)
