@@ -210,7 +210,10 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "v.mp4"
     args = ["render", str(RECORDINGS / "angry.mcap"), "-o", str(out), "--size", "64x48"]
     assert main([*args, "--fps", "1", "--caption", "--camera", "iso"]) == 0
-    assert "wrote" in capsys.readouterr().out
+    said = capsys.readouterr()
+    assert "wrote" in said.out
+    # progress off a terminal too: a start and an end line (it had been silent)
+    assert "render v.mp4: started, " in said.err and "render v.mp4: done, " in said.err, said.err
     assert main([*args, "--fps", "1"]) == 2  # exists
     assert "exists" in capsys.readouterr().err
     for bad, problem in (

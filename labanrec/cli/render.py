@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Callable
 from pathlib import Path
 
 import click
 
 from labanrec.cli.arm_options import arm_from_options, robot_options
 from labanrec.cli.output_path import OutputPath
+from labanrec.cli.progress import progress
 from labanrec.errors import InputError
 
 
@@ -23,23 +22,6 @@ def parse_size(text: str) -> tuple[int, int]:
             f"--size takes WIDTHxHEIGHT in pixels, e.g. 640x480 (got {text!r})"
         ) from None
     return width, height
-
-
-def progress_bar(label: str) -> Callable[[int, int], None] | None:
-    """A one-line progress bar on stderr, only when stderr is a terminal."""
-    if not sys.stderr.isatty():
-        return None
-    width = 30
-
-    def show(done: int, total: int) -> None:
-        filled = int(round(width * done / total)) if total else width
-        click.echo(
-            f"\r{label} [{'#' * filled}{'-' * (width - filled)}] {done}/{total} frames",
-            err=True,
-            nl=done >= total,
-        )
-
-    return show
 
 
 @click.command()
@@ -104,18 +86,21 @@ def render(
         camera=camera, width_px=width, height_px=height, fps=fps, grid=grid, caption=caption
     )
     arm = arm_from_options(robot, ee_frame, limits_file)
-    progress = progress_bar(f"render {output.name}")
+    # The shared progress (a bar on a terminal; off one, a start and an end line: 24 s of
+    # silence had passed for 1,293 frames), in seconds of video.
+    with progress(f"render {output.name}", True, work="of video to render") as bar:
+
+        def frames(done: int, total: int) -> None:
+            if bar is not None:
+                bar(done / fps, total / fps)
+
+        if order == "random":
+            sheet = render_survey(list(files), output, seed, options, force=force, topic=topic,
+                                  progress=frames, arm=arm)  # fmt: skip
+        else:
+            result = run_render(list(files), output, options, force=force, topic=topic,
+                                progress=frames, arm=arm)  # fmt: skip
     if order == "random":
-        sheet = render_survey(
-            list(files),
-            output,
-            seed,
-            options,
-            force=force,
-            topic=topic,
-            progress=progress,
-            arm=arm,
-        )
         for position, video in enumerate(sheet.videos, 1):
             click.echo(
                 f"wrote {video.path}: {video.frames} frames, {video.duration_s:.2f} s "
@@ -123,8 +108,6 @@ def render(
             )
         click.echo(f"wrote {sheet.path}: the order of {len(sheet.videos)} videos (seed {seed})")
         return
-    result = run_render(list(files), output, options, force=force, topic=topic, progress=progress,
-                        arm=arm)  # fmt: skip
     click.echo(
         f"wrote {result.path}: {result.frames} frames, {result.width_px}x{result.height_px}, "
         f"{result.duration_s:.2f} s at {result.fps:g} fps ({result.backend}, "
