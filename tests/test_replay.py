@@ -697,3 +697,16 @@ def test_an_interrupt_as_the_log_writer_starts_leaves_no_file(
         ReplayLogWriter(read_recording(RECORDINGS / "shy.mcap"), tmp_path / "out.mcap",
                         ReplayOptions(), force=False)  # fmt: skip
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_window_with_nothing_to_play_says_why() -> None:
+    """A start at shy's last sample had read "--start-offset 14.343 s is past the log's end
+    (14.343 s)": the end is printed to the digits that show it."""
+    from labanrec.errors import InputError
+    from labanrec.io.trajectory import load_trajectory
+    from labanrec.motion.playback import plan_replay
+
+    shy = load_trajectory(RECORDINGS / "shy.mcap")
+    end = float(shy.time_s[-1])
+    with pytest.raises(InputError, match=rf"at or past the log's end \({end:.9g} s\)"):
+        plan_replay(shy, ReplayOptions(start_offset_s=round(end, 3)))

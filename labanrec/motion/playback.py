@@ -287,11 +287,9 @@ class ReplayOptions:
 def _window(trajectory: JointTrajectory, options: ReplayOptions) -> tuple[float, float]:
     t = trajectory.time_s
     end = float(t[-1]) if options.until_s is None else min(options.until_s, float(t[-1]))
-    if options.start_offset_s >= end:
-        raise InputError(
-            f"--start-offset {options.start_offset_s} s is past the log's end ({t[-1]:.3f} s)",
-            path=trajectory.source,
-        )
+    if options.start_offset_s >= end:  # to the digits that show it (14.343 past 14.343 s)
+        raise InputError(f"--start-offset {options.start_offset_s:g} s is at or past the log's "
+                         f"end ({float(t[-1]):.9g} s)", path=trajectory.source)  # fmt: skip
     return options.start_offset_s, end
 
 
