@@ -133,7 +133,7 @@ def test_debug_shows_the_traceback(tmp_path: Path, capsys: pytest.CaptureFixture
         ["replay", str(RECORDINGS / "angry.mcap"), "-o", "{out}", "--quiet"],
         ["annotate", str(RECORDINGS / "angry.mcap"), "-o", "{out}"],
         ["recover", str(RECORDINGS / "angry.mcap"), "-o", "{out}"],
-        ["render", str(RECORDINGS / "angry.mcap"), "--fps", "2", "-o", "{out}.mp4"],
+        ["render", str(RECORDINGS / "angry.mcap"), "--fps", "2", "-o", "{out}.mp4", "--quiet"],
         ["plot", str(RECORDINGS / "angry.mcap"), "-o", "{out}.png"],
     ],
     ids=["record", "replay", "annotate", "recover", "render", "plot"],

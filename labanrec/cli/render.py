@@ -54,6 +54,7 @@ def parse_size(text: str) -> tuple[int, int]:
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of --order random.")
 @click.option("--topic", default="/joint_states", show_default=True, help="JointState topic.")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
+@click.option("--quiet", is_flag=True, help="No progress.")
 @robot_options
 def render(
     files: tuple[Path, ...],
@@ -67,6 +68,7 @@ def render(
     seed: int,
     topic: str,
     force: bool,
+    quiet: bool,
     robot: str | None,
     ee_frame: str | None,
     limits_file: Path | None,
@@ -88,7 +90,7 @@ def render(
     arm = arm_from_options(robot, ee_frame, limits_file)
     # The shared progress (a bar on a terminal; off one, a start and an end line: 24 s of
     # silence had passed for 1,293 frames), in seconds of video.
-    with progress(f"render {output.name}", True, work="of video to render") as bar:
+    with progress(f"render {output.name}", not quiet, work="of video to render") as bar:
 
         def frames(done: int, total: int) -> None:
             if bar is not None:
