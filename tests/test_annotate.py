@@ -19,7 +19,7 @@ from labanrec.motion.replay import ReplayOptions, replay
 from labanrec.robot import kinematics
 
 from . import shipped
-from .conftest import EXPRESSION_NAMES
+from .conftest import EXPRESSION_NAMES, RECORDINGS
 
 
 def test_shipped_recordings_carry_the_papers_labels(shipped_recording: Path) -> None:
@@ -282,3 +282,30 @@ def test_a_take_that_sets_off_without_resting_is_split_between_its_waypoints(nam
     assert annotation.segmented_by == "waypoints"
     assert [m.label for m in annotation.movements] == ["A->B", "B->C", "C->A"]
     assert annotation.label_values() == whole.label_values()
+
+
+def test_arrays_in_annotate_are_read_whole_or_refused() -> None:
+    """annotate((time_s, q_rad)): nine columns are the arm's and its fingers', as a
+    /joint_states message lists them (the fingers had been dropped: a gripper opening
+    4 cm read Strong); another count of columns, a NaN or inf time, ragged rows and a tuple
+    of other than two arrays are one InputError each (they had been NumPy's, SciPy's or
+    an IndexError, or a third array ignored)."""
+    from labanrec.errors import InputError
+    from labanrec.io.trajectory import load_trajectory
+
+    shy = load_trajectory(RECORDINGS / "shy.mcap")
+    t, q = shy.time_s, shy.q_rad
+    fingers = np.linspace(0.0, 0.04, len(t))[:, None] * np.ones((1, 2))
+    weight = annotate((t, np.hstack([q, fingers]))).labels["weight"]
+    assert weight.value == "light" and weight.details["finger_range_m"] == pytest.approx(0.04)
+    assert annotate([t, q]).labels["weight"].value == "strong"  # a list of the two too
+    late = t.copy()
+    late[-1] = np.nan
+    bad: list[tuple[object, str]] = [
+        ((t, q[:, :6]), "joint positions"), ((t, np.hstack([q, q[:, :1]])), "joint positions"),
+        ((late, q), "time nan at sample"), ((t,), "takes two arrays"),
+        ((t, q, q), "takes two arrays"), ((t, [list(r) for r in q[:-1]] + [[0.0]]), "one shape"),
+    ]  # fmt: skip
+    for source, said in bad:
+        with pytest.raises(InputError, match=said):
+            annotate(source)  # type: ignore[arg-type]

@@ -704,20 +704,32 @@ def trajectory_from_arrays(
     joint_names: Sequence[str] | None = None,
     arm: Arm | None = None,
 ) -> JointTrajectory:
-    """A checked trajectory from arrays: times (N,) and arm joint positions (N, >=dof) of
-    ``arm`` (the default arm when None).
+    """A checked trajectory from arrays: times (N,) and joint positions of ``arm`` (the
+    default arm when None): (N, dof), or (N, dof + held) with its held joints (the
+    Panda's fingers) after the arm's, as a ``/joint_states`` message lists them.
 
     Raises:
-        InputError: NaN, time not increasing, fewer columns than the arm's joints, under 10 Hz.
+        InputError: NaN or inf, time not increasing, another number of columns, arrays
+            that are not numbers or not of one shape, under 10 Hz.
     """
     arm = arm or default_arm()
-    dof = arm.dof
-    t = np.asarray(time_s, dtype=np.float64).reshape(-1)
-    q = np.asarray(q_rad, dtype=np.float64)
-    if q.ndim != 2 or q.shape[1] < dof or q.shape[0] != t.shape[0]:
-        raise InputError(f"need times (N,) and joint positions (N, {dof}); "
-                         f"got {t.shape} and {q.shape}")  # fmt: skip
-    fingers = np.zeros((len(t), 0)) if finger_m is None else np.asarray(finger_m, dtype=np.float64)
+    dof, held = arm.dof, len(arm.held_joints)
+    try:
+        t = np.asarray(time_s, dtype=np.float64).reshape(-1)
+        q = np.asarray(q_rad, dtype=np.float64)
+        given = None if finger_m is None else np.asarray(finger_m, dtype=np.float64)
+    except (TypeError, ValueError) as exc:  # ragged rows, strings
+        raise InputError(f"arrays: not numbers of one shape ({str(exc).splitlines()[0]})") from None
+    if q.ndim != 2 or q.shape[0] != t.shape[0] or q.shape[1] not in (dof, dof + held):
+        also = f" or {dof + held} (with its {held} held joints)" if held else ""
+        raise InputError(f"need times (N,) and joint positions (N, {dof}{also}) for "
+                         f"{arm.name}; got {t.shape} and {q.shape}")  # fmt: skip
+    if not np.all(np.isfinite(t)):
+        k = int(np.argmax(~np.isfinite(t)))
+        raise InputError(f"arrays: time {t[k]} at sample {k} (times must be finite)")
+    if given is None and q.shape[1] == dof + held and held:
+        given = q[:, dof:]  # the held joints after the arm's (they had been dropped, unsaid)
+    fingers = np.zeros((len(t), 0)) if given is None else given
     if fingers.ndim != 2 or fingers.shape[0] != t.shape[0]:
         raise InputError(f"need held joint positions (N, held) for {len(t)} samples; got "
                          f"{fingers.shape}")  # fmt: skip

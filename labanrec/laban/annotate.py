@@ -638,7 +638,9 @@ def _read_source(
 ) -> _Source:
     if isinstance(source, JointTrajectory):
         return _Source(source, None, None)
-    if isinstance(source, tuple):
+    if isinstance(source, tuple | list):  # (time_s, q_rad); a list of the two as well
+        if len(source) != 2:
+            raise InputError(f"annotate((time_s, q_rad)) takes two arrays; got {len(source)}")
         return _Source(trajectory_from_arrays(source[0], source[1], arm=arm), None, None)
     recording = (
         source
