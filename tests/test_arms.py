@@ -328,3 +328,27 @@ def test_a_take_recorded_with_a_limits_file_names_its_source(tmp_path: Path) -> 
     arm = read_recording(take).arm
     assert arm.limits.q_min_rad[3] == -2.5
     assert arm.limits_source == "the take's record (my lab 2025)"
+
+
+def test_a_description_stricter_than_its_built_in_arm_keeps_its_own_limits() -> None:
+    """An xArm 7 description with the built-in's joint names and a narrower joint 1 (from
+    -0.45 rad) or slower joints (0.7 rad/s): read as the xArm 7 with those limits where
+    they are stricter (the built-in's had replaced them, and a replay commanded joint 1 to
+    -0.49, past the file's own limit), the source saying where. A looser one keeps the
+    built-in's."""
+    from labanrec.robot.arms import arm_for_description
+
+    xarm = builtin_arm("xarm7")
+    stock = 'lower="-6.283185307179586" upper="6.283185307179586"'
+    narrow = arm_for_description(xarm.urdf_text.replace(stock, 'lower="-0.45" upper="6.2"', 1),
+                                 "narrow.mcap")  # fmt: skip
+    assert narrow.name == "xarm7"
+    assert (narrow.limits.q_min_rad[0], narrow.limits.q_max_rad[0]) == (-0.45, 6.2)
+    np.testing.assert_array_equal(narrow.limits.q_min_rad[1:], xarm.limits.q_min_rad[1:])
+    assert narrow.limits_source.endswith("the file's URDF <limit>, stricter, on joint1")
+    slow = arm_for_description(xarm.urdf_text.replace('velocity="3.14"', 'velocity="0.7"'),
+                               "slow.mcap")  # fmt: skip
+    assert np.all(slow.limits.dq_max_rad_s <= 0.7)
+    loose = arm_for_description(xarm.urdf_text.replace('velocity="3.14"', 'velocity="9"'), "l")
+    np.testing.assert_array_equal(loose.limits.dq_max_rad_s, xarm.limits.dq_max_rad_s)
+    assert loose.limits_source == xarm.limits_source

@@ -554,11 +554,41 @@ def arm_for_description(text: str, source: str, urdf_path: Path | None = None) -
             ee = _fixed_tip(root, _child_of(root, builtin.joint_names[-1]))
         arm = arm_from_urdf_text(
             text, source=source, ee_frame=ee, name=builtin.name, urdf_path=urdf_path,
-            overrides=_limit_values(builtin),
+            overrides=_stricter_of(_limit_values(builtin), root, builtin.joint_names),
         )  # fmt: skip
         if arm.joint_names == builtin.joint_names:
             return arm
     return arm_from_urdf_text(text, source=source, urdf_path=urdf_path)
+
+
+def _stricter_of(values: dict[str, Any], root: ET.Element, names: Sequence[str]) -> dict[str, Any]:
+    """A built-in arm's limit values (:func:`_limit_values`) made as strict as the URDF's
+    own ``<limit>`` of each of its joints ``names`` where that is stricter (a lab's narrower
+    joint range or slower velocity in its description had been replaced by the built-in's,
+    and the replay commanded past it); the source says where."""
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    out = {k: (list(v) if isinstance(v, list) else v) for k, v in values.items()}
+    tighter: list[str] = []
+    for k, name in enumerate(names):
+        limit = joints[name].find("limit") if name in joints else None
+        if limit is None:
+            continue
+        ranged = joints[name].get("type") != "continuous"
+        for key, attribute, stricter in (("q_min_rad", "lower", max), ("q_max_rad", "upper", min),
+                                         ("dq_max_rad_s", "velocity", min),
+                                         ("tau_max_nm", "effort", min)):  # fmt: skip
+            own = _float(limit, attribute, math.nan)
+            if not math.isfinite(own) or (key.startswith("q_") and not ranged) or (
+                    key in ("dq_max_rad_s", "tau_max_nm") and own <= 0.0):  # fmt: skip
+                continue
+            chosen = stricter(out[key][k], own)
+            if chosen != out[key][k]:
+                out[key][k] = chosen
+                tighter.append(name)
+    if tighter:
+        named = ", ".join(dict.fromkeys(tighter))
+        out["source"] = f"{values['source']}; the file's URDF <limit>, stricter, on {named}"
+    return out
 
 
 def as_recorded(arm: Arm, robot: Mapping[str, Any] | None) -> Arm:
