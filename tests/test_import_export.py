@@ -1712,3 +1712,33 @@ def test_an_export_never_overwrites_or_deletes_its_input(
         with pytest.raises(InputError, match=r"the output (would overwrite|folder holds) the"):
             export_recording(source, fmt, out, force=True)
         assert take.read_bytes() == before, (source, out)
+
+
+def test_columns_named_as_another_arms_joints_are_not_read_as_the_default_arm(
+    tmp_path: Path,
+) -> None:
+    """A user's arm exported with joints myarm_j1..7 (a CSV, an npz listing them): import
+    had read them as the Panda's joints, unsaid (its joint 4 out of the Panda's range, the
+    stages then refusing the file). They are refused, naming --robot; generic numberings
+    (q1.., joint_1..) still read as the arm's, and --joints reads the arm's own."""
+    t = np.arange(200) * 0.01
+    q = np.tile(robot.HOME_Q_RAD, (200, 1))
+    q[:, 0] += np.linspace(0.0, 0.2, 200)
+    for prefix, refused in (("myarm_j", True), ("bot_joint", True), ("q", False),
+                            ("joint_", False)):  # fmt: skip
+        names = [f"{prefix}{i}" for i in range(1, 8)]
+        table = tmp_path / f"{prefix}.csv"
+        np.savetxt(table, np.column_stack([t, q]), delimiter=",", comments="",
+                   header=",".join(["time_s", *names]))  # fmt: skip
+        if refused:
+            with pytest.raises(InputError, match=r"name the joints of an arm .*give --robot"):
+                import_file(table, tmp_path / f"{prefix}.mcap")
+            npz = tmp_path / f"{prefix}.npz"
+            np.savez(npz, time_s=t, position_rad=q, joint_names=np.array(names))
+            with pytest.raises(InputError, match="give --robot"):
+                import_file(npz, tmp_path / f"{prefix}.npz.mcap")
+            (out,) = import_file(table, tmp_path / f"{prefix}.mcap",
+                                 ImportOptions(joints=tuple(names)))  # fmt: skip
+        else:
+            (out,) = import_file(table, tmp_path / f"{prefix}.mcap")
+        np.testing.assert_array_equal(_imported(out).q_rad, q)

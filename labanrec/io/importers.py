@@ -606,6 +606,38 @@ def _numbered_families(names: Sequence[str], dof: int) -> dict[str, dict[int, in
     return out
 
 
+_GENERIC_OWNERS = frozenset(
+    {
+        "",
+        "arm",
+        "robot",
+        "manipulator",
+        "position",
+        "pos",
+        "q",
+        "angle",
+        "state",
+        "cmd",
+        "command",
+        "measured",
+        "actual",
+        "desired",
+        "target",
+    }
+)
+_ARM_PREFIX = re.compile(r"(?P<owner>.*?)[_./-]*(?:joint|jnt|j)[_.\[]*", re.IGNORECASE)
+
+
+def _arm_of_prefix(prefix: str) -> str | None:
+    """The arm a numbered family's prefix names (``myarm`` of ``myarm_j``, ``bot`` of
+    ``bot_joint``), or None for a generic numbering (``q``, ``joint_``, ``arm_joint``)."""
+    match = _ARM_PREFIX.fullmatch(prefix)
+    if match is None:
+        return None
+    owner = match.group("owner").strip("_./-")
+    return None if owner.lower() in _GENERIC_OWNERS else owner
+
+
 def _cell_or_nan(cell: str) -> float:
     """A table cell as a number; an empty one as NaN (a missing value)."""
     return float(cell) if cell.strip() else math.nan
@@ -646,6 +678,12 @@ def match_columns(
         preferred = [p for p in families if p.lower().rstrip("_") in ("q", "pos", "position")]
         if len(families) == 1 or len(preferred) == 1:
             prefix = preferred[0] if preferred else next(iter(families))
+            if (owner := _arm_of_prefix(prefix)) is not None:
+                # myarm_j1.., bot_joint1..: an arm's own joints, not a generic numbering
+                # (they had been read as the default arm's, unsaid, and refused later)
+                raise InputError(f"the columns {prefix}1.. name the joints of an arm "
+                                 f"({owner!r}), not the {robot.name}'s: give --robot (its "
+                                 "URDF), or --joints")  # fmt: skip
             columns = [families[prefix][k] for k in range(1, dof + 1)]
         else:
             raise InputError(
