@@ -534,3 +534,23 @@ def test_the_figure_draws_the_lines_the_arm_is_taught_on(files: dict[str, Path])
     for name, line in lines_for(xarm).items():
         np.testing.assert_allclose(data.lines[name][0], line.start_m)
     assert abs(data.lines["A"][0][1]) == pytest.approx(0.25 * reach_scale(xarm))
+
+
+def test_import_of_an_mcap_keeps_the_arm_its_description_names(tmp_path: Path) -> None:
+    """A bare MCAP of an xArm 7 whose description has the built-in's joint names but a
+    forearm 5.7 cm longer: import had written the stock xArm 7 in its place (its labels
+    then changed: Space D/L 0.80 to 0.845); the stages read the file's own. It keeps the
+    file's own arm, as they do."""
+    from labanrec.io.importers import import_file
+    from labanrec.robot.arms import arm_for_description
+
+    stock = builtin_arm("xarm7")
+    longer = stock.urdf_text.replace('xyz="0 -0.293 0"', 'xyz="0 -0.35 0"')
+    assert longer != stock.urdf_text
+    arm = arm_for_description(longer, "longer.mcap")
+    source = write_file(tmp_path / "longer.mcap", arm)
+    (out,) = import_file(source, tmp_path / "longer.imported.mcap")
+    back = read_recording(out)
+    assert back.robot_description == longer
+    np.testing.assert_allclose(kinematics(back.arm).ee_positions(back.trajectory.q_rad[:50]),
+                               kinematics(arm).ee_positions(back.trajectory.q_rad[:50]))  # fmt: skip

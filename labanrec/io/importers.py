@@ -59,6 +59,8 @@ from labanrec.io.recording import (
     IMPORT_METADATA,
     choose_held_topic,
     choose_joint_topic,
+    resolve_arm,
+    robot_description_of,
     sha256_of,
 )
 from labanrec.io.trajectory import (
@@ -1162,8 +1164,16 @@ def read_mcap(path: Path, options: ImportOptions) -> Episode:
             raise
         raise RecordingFormatError(f"malformed JointState message: {exc.message}",
                                    path=path) from None  # fmt: skip
+    robot = options.robot
+    if robot is None:
+        # The arm its /robot_description names, as the stages read it (import had taken
+        # the built-in arm of its joint names: a longer link and slower joints replaced)
+        description = robot_description_of(path, types, summary=found)
+        metadata = mcapfile.read_metadata(path, verify=False)
+        robot = resolve_arm(path, description, None, topic=topic, channels=types,
+                            metadata=metadata)  # fmt: skip
     return _joint_episode(path, topic, np.asarray(log_ns, dtype=np.int64), batch, options.joints,
-                          options.robot, held)  # fmt: skip
+                          robot, held)  # fmt: skip
 
 
 # ---------------------------------------------------------------------- tables
