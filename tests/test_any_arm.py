@@ -552,5 +552,6 @@ def test_import_of_an_mcap_keeps_the_arm_its_description_names(tmp_path: Path) -
     (out,) = import_file(source, tmp_path / "longer.imported.mcap")
     back = read_recording(out)
     assert back.robot_description == longer
-    np.testing.assert_allclose(kinematics(back.arm).ee_positions(back.trajectory.q_rad[:50]),
-                               kinematics(arm).ee_positions(back.trajectory.q_rad[:50]))  # fmt: skip
+    q = back.trajectory.q_rad[:50]
+    read, made = kinematics(back.arm), kinematics(arm)
+    np.testing.assert_allclose(read.ee_positions(q), made.ee_positions(q))
