@@ -555,3 +555,22 @@ def test_import_of_an_mcap_keeps_the_arm_its_description_names(tmp_path: Path) -
     q = back.trajectory.q_rad[:50]
     read, made = kinematics(back.arm), kinematics(arm)
     np.testing.assert_allclose(read.ee_positions(q), made.ee_positions(q))
+
+
+def test_robot_given_is_held_to_the_limits_of_the_arm_a_file_was_made_on(tmp_path: Path) -> None:
+    """A file of an xArm 7 with slower joints (0.7 rad/s in its description), read with
+    --robot xarm7: each limit is the stricter of the two (it had been the stock 3.14 rad/s,
+    and the replay commanded 1.27 times the take's own limit, exit 0, unsaid); a --robot
+    on a file of the same arm changes nothing."""
+    from labanrec.robot.arms import arm_for_description
+
+    stock = builtin_arm("xarm7")
+    slow = arm_for_description(stock.urdf_text.replace('velocity="3.14"', 'velocity="0.7"'),
+                               "slow.mcap")  # fmt: skip
+    path = write_file(tmp_path / "slow.mcap", slow)
+    given = read_recording(path, arm=stock).arm
+    assert np.all(given.limits.dq_max_rad_s <= 0.7)
+    assert "stricter where the file's own arm's are" in given.limits_source
+    np.testing.assert_array_equal(given.limits.q_min_rad, stock.limits.q_min_rad)
+    same = write_file(tmp_path / "stock.mcap", stock)
+    assert read_recording(same, arm=stock).arm is stock

@@ -11,6 +11,7 @@ the file again in pieces.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 from collections.abc import Callable, Mapping, Sequence
@@ -292,10 +293,12 @@ def resolve_arm(
         InputError: a /robot_description labanrec will not read, of joints no built-in arm
             has (give --robot instead).
     """
-    if arm is not None or description is None:
+    if description is None:
         return arm
     recorded = recorded_robot(metadata or {})
     urdf = _urdf_file_of(description, metadata)
+    if arm is not None:
+        return _no_looser_than_recorded(path, arm, description, recorded, urdf)
     try:
         # As the take was recorded on it: the session's --ee-frame and --limits.
         return as_recorded(arm_for_description(description, str(path), urdf), recorded)
@@ -312,6 +315,29 @@ def resolve_arm(
                 "with the arm's URDF", path=path) from None  # fmt: skip
         raise InputError(f"{ROBOT_DESCRIPTION_TOPIC}: {exc.message}{gone} (give --robot to "
                          "choose the arm)", path=path) from None  # fmt: skip
+
+
+def _no_looser_than_recorded(
+    path: Path, arm: Arm, description: str, recorded: Mapping[str, Any] | None, urdf: Path | None
+) -> Arm:
+    """``--robot``'s arm with each limit the stricter of its and the file's own arm's (its
+    /robot_description as recorded), where the two are the same joints: a take recorded on
+    a slower arm, replayed with ``--robot xarm7``, had been commanded at 1.27 times its own
+    velocity limit, unsaid. A file labanrec cannot read its own arm of leaves ``arm``."""
+    try:
+        own = as_recorded(arm_for_description(description, str(path), urdf), recorded)
+        if own.joint_names != arm.joint_names:
+            return arm
+        tight = arm.limits.stricter(own.limits)
+        if tight.same_as(arm.limits):
+            return arm
+        return dataclasses.replace(
+            arm, limits=tight,
+            limits_source=f"{arm.limits_source}; stricter where the file's own arm's are "
+            f"({own.limits_source})",
+        )  # fmt: skip
+    except (InputError, ValueError):
+        return arm
 
 
 def _urdfs_named(metadata: Mapping[str, Mapping[str, object]] | None) -> list[Path]:

@@ -59,3 +59,16 @@ class JointLimits:
     def as_dict(self) -> dict[str, list[float]]:
         """The limits as plain lists, for metadata records."""
         return {name: getattr(self, name).tolist() for name in LIMIT_FIELDS}
+
+    def stricter(self, other: JointLimits) -> JointLimits:
+        """Each limit the stricter of these and ``other``'s (the same joints)."""
+        return JointLimits(
+            q_min_rad=frozen_array(np.maximum(self.q_min_rad, other.q_min_rad)),
+            q_max_rad=frozen_array(np.minimum(self.q_max_rad, other.q_max_rad)),
+            **{name: frozen_array(np.minimum(getattr(self, name), getattr(other, name)))
+               for name in LIMIT_FIELDS[2:]},
+        )  # fmt: skip
+
+    def same_as(self, other: JointLimits) -> bool:
+        """Every limit equal to ``other``'s."""
+        return all(np.array_equal(getattr(self, n), getattr(other, n)) for n in LIMIT_FIELDS)
