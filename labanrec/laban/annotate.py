@@ -114,7 +114,8 @@ class Label:
         Directional mode checked against "none" reports the retreats per movement it was
         decided on (its margin's unit) instead of the retreats' straightness."""
         if wanted not in self.margins:
-            raise ValueError(f"{self.feature} cannot be {wanted!r}")
+            values = ", ".join(self.margins)
+            raise InputError(f"{self.feature} cannot be {wanted!r} (one of {values})")
         if self.feature == "directional" and wanted == "none" and self.value != "none":
             count = self.details["retreats_per_movement"]
             return replace(self, against=wanted, measured=count,
@@ -608,7 +609,7 @@ def annotate(
     thresholds: Thresholds = DEFAULT_THRESHOLDS,
     topic: str = "/joint_states",
     joints: list[str] | None = None,
-    expect: str | Expression | None = None,
+    expect: str | Path | Expression | None = None,
     arm: Arm | None = None,
 ) -> Annotation:
     """Measure and label the Laban features of a joint recording.
@@ -710,7 +711,7 @@ def annotate_trajectory(
     thresholds: Thresholds = DEFAULT_THRESHOLDS,
     topic: str = "/joint_states",
     joints: list[str] | None = None,
-    expect: str | Expression | None = None,
+    expect: str | Path | Expression | None = None,
     arm: Arm | None = None,
 ) -> AnnotatedTrajectory:
     """Measure and label the Laban features of a joint recording; return the annotation
@@ -800,7 +801,7 @@ def annotate_trajectory(
         notes=tuple(notes),
     )
     annotation = replace(annotation, best_matches=best_matches(annotation))
-    expression = get_expression(expect) if isinstance(expect, str) else expect
+    expression = get_expression(str(expect)) if isinstance(expect, str | Path) else expect
     if expression is None:
         expression = read.expression
     if expression is not None:

@@ -431,13 +431,14 @@ def load_expression_file(path: str | Path) -> Expression:
     return expression
 
 
-def get_expression(name_or_path: str) -> Expression:
+def get_expression(name_or_path: str | Path) -> Expression:
     """A built-in expression by name, or a user expression from a file path.
 
     Raises:
         UnknownExpressionError: the name is neither built in nor an existing file.
         ExpressionError: the file is malformed.
     """
+    name_or_path = str(name_or_path)  # a Path too (it had been an AttributeError)
     key = name_or_path.strip().lower().replace("_", "-").replace(" ", "-")
     if key in BUILTIN_EXPRESSIONS:
         return BUILTIN_EXPRESSIONS[key]

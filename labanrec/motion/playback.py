@@ -55,6 +55,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
+from numbers import Real
 from typing import Any, Self
 
 import mujoco
@@ -247,6 +248,12 @@ class ReplayOptions:
     memory_bytes: int | None = None
 
     def __post_init__(self) -> None:
+        for name in ("rate", "start_offset_s", "until_s", "start_speed", "start_tolerance_rad",
+                     "tracking_tolerance_rad"):  # fmt: skip
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, Real)):
+                # "2" from a script had been a bare TypeError
+                raise InputError(f"{name} must be a number (got {value!r})")
         if self.memory_bytes is not None and not (
             isinstance(self.memory_bytes, int) and self.memory_bytes > 0
         ):
@@ -271,9 +278,15 @@ class ReplayOptions:
                 f"--start-speed must lie in 0.01..{PLAN_SHARE} (got {self.start_speed})"
             )
         if self.from_pose_rad is not None:
-            q = np.asarray(self.from_pose_rad, dtype=float)
-            if q.ndim != 1 or not np.all(np.isfinite(q)):
+            try:
+                q = np.asarray(self.from_pose_rad, dtype=float)
+            except (TypeError, ValueError):
+                q = np.zeros((0, 0))
+            if q.ndim != 1 or len(q) == 0 or not np.all(np.isfinite(q)):
+                # () had started from home, unsaid
                 raise InputError("--from-pose needs one joint angle in rad per arm joint")
+            # a tuple of floats, whatever was given (a NumPy array had failed the replay)
+            object.__setattr__(self, "from_pose_rad", tuple(float(v) for v in q))
 
     def as_dict(self) -> dict[str, object]:
         out = {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -765,7 +778,8 @@ def _plan_command(
         InputError: unusable options or log.
     """
     arm = trajectory.arm
-    start_pose = np.asarray(options.from_pose_rad or arm.home_q_rad, dtype=np.float64)
+    given = options.from_pose_rad
+    start_pose = np.asarray(arm.home_q_rad if given is None else given, dtype=np.float64)
     if start_pose.shape != (arm.dof,):
         raise InputError(f"--from-pose needs {arm.dof} joint angles (rad) for {arm.name}, "
                          f"got {start_pose.size}")  # fmt: skip

@@ -50,6 +50,7 @@ import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from numbers import Real
 from typing import Any
 
 import numpy as np
@@ -196,6 +197,30 @@ class RetimeRequest:
     waypoints: int | None = None
 
     def __post_init__(self) -> None:
+        # The poles by their names too ("sudden"), as the CLI and the files spell them: a
+        # string had been accepted, then failed the retime deep in its planning.
+        for name, kind in (("time", Time), ("flow", Flow)):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, kind):
+                try:
+                    object.__setattr__(self, name, kind(str(value).lower()))
+                except ValueError:
+                    poles = ", ".join(p.value for p in kind)
+                    raise InputError(f"--{name} {value!r}: one of {poles}") from None
+        if self.waypoints is not None and (
+            isinstance(self.waypoints, bool) or not isinstance(self.waypoints, int | np.integer)
+        ):
+            raise InputError(f"--waypoints must be a whole number (got {self.waypoints!r})")
+        if isinstance(self.movements, int | np.integer) or not all(
+            isinstance(m, int | np.integer) and not isinstance(m, bool) for m in self.movements
+        ):
+            raise InputError(f"--movement: whole movement numbers, as a tuple (got "
+                             f"{self.movements!r})")  # fmt: skip
+        object.__setattr__(self, "movements", tuple(int(m) for m in self.movements))
+        for name in ("duration_s", "speed"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, Real)):
+                raise InputError(f"{name} must be a number (got {value!r})")
         given = [x for x in (self.time, self.duration_s, self.speed) if x is not None]
         if len(given) > 1:
             raise InputError("give at most one of --time, --duration and --speed")

@@ -76,6 +76,14 @@ class RecordConfig:
     arm: Arm | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.expression, Expression):  # a name had failed the recording
+            raise InputError(f"RecordConfig.expression must be an Expression (got "
+                             f"{self.expression!r}: get_expression(NAME) gives one)")  # fmt: skip
+        object.__setattr__(self, "output", Path(self.output))  # a str too; the result's a Path
+        if isinstance(self.rate_hz, np.integer):
+            object.__setattr__(self, "rate_hz", int(self.rate_hz))
+        if isinstance(self.seed, np.integer):
+            object.__setattr__(self, "seed", int(self.seed))
         rate = self.rate_hz
         if isinstance(rate, bool) or not isinstance(rate, int):
             raise InputError(f"invalid rate {rate!r}: give a whole number of Hz")
