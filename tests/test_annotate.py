@@ -309,3 +309,17 @@ def test_arrays_in_annotate_are_read_whole_or_refused() -> None:
     for source, said in bad:
         with pytest.raises(InputError, match=said):
             annotate(source)  # type: ignore[arg-type]
+
+
+def test_a_log_with_a_day_long_pause_is_refused_before_its_grid_is_made() -> None:
+    """Shy with a 28-hour pause in its logging: the feature grid spans the whole log, and
+    had taken 12 GB for 14 s of motion (a longer pause: killed). It is refused first,
+    naming the pause."""
+    from labanrec.errors import InputError
+    from labanrec.io.trajectory import load_trajectory
+
+    shy = load_trajectory(RECORDINGS / "shy.mcap")
+    t = shy.time_s.copy()
+    t[5000:] += 1e5
+    with pytest.raises(InputError, match=r"the longest pause in its logging is 100000 s"):
+        annotate((t, shy.q_rad))

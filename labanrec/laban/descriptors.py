@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from labanrec.errors import InputError
 from labanrec.io.trajectory import JointTrajectory
 from labanrec.robot.arm import Arm
 from labanrec.robot.model import kinematics as arm_kinematics
@@ -172,9 +173,24 @@ def _savgol(x: FloatArray, window_s: float, order: int, deriv: int, dt: float) -
     return savgol_filter(x, window, order, deriv=deriv, delta=dt, axis=0, mode="interp")
 
 
-def kinematics(trajectory: JointTrajectory, rate_hz: float = FEATURE_RATE_HZ) -> Kinematics:
-    """Forward kinematics and derivatives of a trajectory, on a uniform grid."""
+MAX_FEATURE_SAMPLES = 2_000_000
+"""The most grid samples :func:`kinematics` takes (5.6 hours at :data:`FEATURE_RATE_HZ`,
+about 2.4 GB): its grid spans the whole log, so a log with a long pause in its logging
+(a day's) had taken 12 GB for 14 s of motion, or been killed."""
 
+
+def kinematics(trajectory: JointTrajectory, rate_hz: float = FEATURE_RATE_HZ) -> Kinematics:
+    """Forward kinematics and derivatives of a trajectory, on a uniform grid.
+
+    Raises:
+        InputError: a log longer than :data:`MAX_FEATURE_SAMPLES` on the grid.
+    """
+    if trajectory.duration_s * rate_hz > MAX_FEATURE_SAMPLES:
+        gaps = [b - a for a, b in trajectory.gaps_s]
+        paused = f"; the longest pause in its logging is {max(gaps):.0f} s" if gaps else ""
+        raise InputError(f"spans {trajectory.duration_s:.0f} s, more than the "
+                         f"{MAX_FEATURE_SAMPLES / rate_hz / 3600:.1f} h measured in one piece"
+                         f"{paused}: cut it into takes", path=trajectory.source)  # fmt: skip
     uniform = trajectory.resampled(rate_hz)
     robot_arm = trajectory.arm
     shoulder, elbow, wrist = landmarks(robot_arm.dof)
