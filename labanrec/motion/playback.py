@@ -688,6 +688,12 @@ def _in_moves(found: Sequence[Violation], stream: CommandStream) -> bool:
     return bool(found)
 
 
+def _quicker_start_speeds(options: ReplayOptions) -> list[float]:
+    """The ``--start-speed`` shares a quicker, shorter stop is tried at: the tenths above
+    the given one, up to :data:`PLAN_SHARE`."""
+    return [k / 10 for k in range(1, 10) if options.start_speed < k / 10 <= PLAN_SHARE]
+
+
 def _start_speed_fix(trajectory: JointTrajectory, options: ReplayOptions,
                      found: Sequence[Violation]) -> str:  # fmt: skip
     """The same replay with its moves slower (``--start-speed`` halved until it passes,
@@ -696,7 +702,7 @@ def _start_speed_fix(trajectory: JointTrajectory, options: ReplayOptions,
     to :data:`PLAN_SHARE`, a shorter stop); or ""."""
     share = options.start_speed
     if any(v.quantity == "position" for v in found):
-        shares = [k / 10 for k in range(1, 10) if share < k / 10 <= PLAN_SHARE]
+        shares = _quicker_start_speeds(options)
         how = "the moves to the start and back, and the stops, quicker and shorter"
     else:
         shares = []
@@ -884,8 +890,8 @@ def check_collision_free(
         return
     where, log_s = found
     if log_s is None:  # a move or a stop: a quicker, shorter one may keep clear
-        quicker = [k / 10 for k in range(1, 10) if options.start_speed < k / 10 <= PLAN_SHARE]
-        free = _first_free(sim, trajectory, [replace(options, start_speed=s) for s in quicker])
+        free = _first_free(sim, trajectory, [replace(options, start_speed=s)
+                                             for s in _quicker_start_speeds(options)])  # fmt: skip
         if free is None:
             raise CheckFailed(where, path=trajectory.source)
         raise CheckFailed(f"{where}: fix: labanrec replay {shlex.quote(trajectory.source)} "
