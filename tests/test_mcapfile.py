@@ -1045,3 +1045,22 @@ def test_the_study_plot_and_render_outputs_are_never_written_through_a_fifo(
         with pytest.raises(InputError, match="not a regular file"):
             write(fifo)
         assert stat.S_ISFIFO(fifo.lstat().st_mode), name
+
+
+def test_an_interrupt_while_a_file_is_finished_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C landing in the summary's write or its fsync had left the temporary file behind
+    (1 interrupt in 10-25 of annotate and demo)."""
+    out = tmp_path / "out.mcap"
+    writer = RecordingWriter(out)
+    writer.write_joint_states("/joint_states", np.array([1, 2], dtype=np.int64),
+                              ("a",), np.zeros((2, 1)))  # fmt: skip
+
+    def interrupted(fd: int) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "fsync", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        writer.finish()
+    assert list(tmp_path.iterdir()) == []

@@ -1300,6 +1300,9 @@ class RecordingWriter:
         except InputError:  # a write that failed on the way (see _ReportingStream)
             self.abort()
             raise
+        except BaseException:  # Ctrl-C in the summary's write or the fsync: left it behind
+            self.abort()
+            raise
         self._state = "finished"
         self._publish()
         _fsync_dir(self._folder)
