@@ -126,3 +126,48 @@ def test_recover_refuses_what_is_not_mcap(
     err = capsys.readouterr().err
     assert err.startswith("labanrec: error:") and "notes.mcap" in err
     assert not (tmp_path / "o.mcap").exists()
+
+
+def _chunk_offsets(source: Path) -> list[int]:
+    with open(source, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    return sorted(c.chunk_start_offset for c in summary.chunk_indexes)
+
+
+def test_recover_counts_against_the_statistics_it_reads_and_the_bytes_it_leaves(
+    tmp_path: Path,
+) -> None:
+    """A chunk cut out, a chunk written twice and another recording appended had each been
+    "complete" (exit 0, nothing lost): the footer's summary no longer lay where it said,
+    and the Statistics record read on the way, and the bytes after the first footer, went
+    unsaid. A corrupt first chunk, which holds every Schema and Channel record, had left
+    every message of the whole chunks on an unknown channel: 0 saved of 8010. Now the
+    counts come from the Statistics record, the trailing bytes are named, and the
+    summary's channels serve the messages."""
+    source = RECORDINGS / "angry.mcap"
+    data = source.read_bytes()
+    o = _chunk_offsets(source)
+    cases = {
+        "cut.mcap": data[: o[1]] + data[o[2] :],
+        "twice.mcap": data[: o[2]] + data[o[1] : o[2]] + data[o[2] :],
+        "appended.mcap": data + (RECORDINGS / "happy.mcap").read_bytes(),
+    }
+    for name, damaged in cases.items():
+        path = tmp_path / name
+        path.write_bytes(damaged)
+        report = recover(path, tmp_path / f"saved-{name}")
+        assert not report.complete, name
+        joints = next(c for c in report.channels.values() if c.topic == "/joint_states")
+        if name == "cut.mcap":
+            assert joints.lost and joints.lost > 0
+        elif name == "twice.mcap":
+            assert joints.extra > 0
+        else:
+            assert "bytes after the file's footer are not read" in report.stopped
+    first = bytearray(data)
+    first[o[0] + 200] ^= 0x40
+    flipped = tmp_path / "first.mcap"
+    flipped.write_bytes(bytes(first))
+    report = recover(flipped, tmp_path / "saved-first.mcap")
+    assert report.saved > 7000 and len(report.chunks_lost) == 1

@@ -21,7 +21,7 @@ from typing import Any, BinaryIO
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_stream
 
 from labanrec.errors import InputError, NotMcapError
@@ -152,6 +152,12 @@ class ChannelReport:
     def lost(self) -> int | None:
         return None if self.expected is None else max(self.expected - self.saved, 0)
 
+    @property
+    def extra(self) -> int:
+        """Messages saved beyond the count the source's statistics give (a chunk written
+        twice, or another file's chunks)."""
+        return 0 if self.expected is None else max(self.saved - self.expected, 0)
+
 
 @dataclass
 class RecoveryReport:
@@ -186,7 +192,10 @@ class RecoveryReport:
 
     @property
     def complete(self) -> bool:
-        return not self.stopped and not self.chunks_lost and not self.damaged
+        # every message the statistics count, and no more (a chunk cut out, or one written
+        # twice, had been "complete", exit 0)
+        counted = all(not c.lost and not c.extra for c in self.channels.values())
+        return not self.stopped and not self.chunks_lost and not self.damaged and counted
 
     def as_dict(self) -> dict[str, object]:
         return {
@@ -198,6 +207,7 @@ class RecoveryReport:
                     "topic": c.topic,
                     "saved": c.saved,
                     "lost": c.lost,
+                    "extra": c.extra,
                     "first_s": None if c.first_ns is None else c.first_ns / 1e9,
                     "last_s": None if c.last_ns is None else c.last_ns / 1e9,
                 }
@@ -213,17 +223,13 @@ class RecoveryReport:
         }
 
 
-def _expected_counts(path: Path) -> dict[int, int]:
-    """Message counts per channel from the source's summary, when it has a readable one."""
-
+def _summary_of(path: Path) -> Any:
+    """The source's summary section as the footer finds it, or None (a damaged file)."""
     try:
         with open(path, "rb") as stream:
-            summary = make_reader(stream).get_summary()
+            return make_reader(stream).get_summary()
     except Exception:  # a damaged file: no summary to trust
-        return {}
-    if summary is None or summary.statistics is None:
-        return {}
-    return {int(k): int(v) for k, v in summary.statistics.channel_message_counts.items()}
+        return None
 
 
 def recover(source: str | Path, output: str | Path, *, force: bool = False) -> RecoveryReport:
@@ -241,7 +247,10 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
         if stream.read(len(MAGIC)) != MAGIC:
             raise NotMcapError("not an MCAP file (wrong magic bytes)", path=source)
     check_derived_output(source, output, force=force)
-    expected = _expected_counts(source)
+    summary = _summary_of(source)
+    expected: dict[int, int] = {}
+    if summary is not None and summary.statistics is not None:
+        expected = {int(k): int(v) for k, v in summary.statistics.channel_message_counts.items()}
     report = RecoveryReport(source, output)
     report.damaged = [
         f"its data section fails its CRC ({crc.computed:#010x}, stored {crc.stored:#010x}): "
@@ -250,9 +259,12 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
         for crc in section_crcs(source)
         if not crc.ok and crc.section == "data"
     ]
-    schemas: dict[int, Any] = {}
+    # The summary's schemas and channels first: a writer that puts them all in the first
+    # chunk, corrupt, had left every message of the whole chunks on an unknown channel.
+    schemas: dict[int, Any] = dict(summary.schemas) if summary is not None else {}
     written: dict[int, int] = {}
-    pending: dict[int, Any] = {}
+    pending: dict[int, Any] = dict(summary.channels) if summary is not None else {}
+    statistics: list[Any] = []
     with RecordingWriter(output, force=force) as writer, open(source, "rb") as stream:
 
         def channel_id(channel: Any) -> int | None:
@@ -307,6 +319,23 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
             elif isinstance(record, Attachment):
                 writer.add_attachment(record.name, record.media_type, bytes(record.data),
                                       record.log_time, record.create_time)  # fmt: skip
+            elif isinstance(record, Statistics):
+                statistics.append(record)
+        read_to = stream.tell()
+        after = stream.seek(0, 2) - read_to if not report.stopped else 0
+    if after > len(MAGIC):  # another file appended, unread (it had been said nowhere)
+        report.stopped = (f"{after} bytes after the file's footer are not read (another "
+                          "recording appended?)")  # fmt: skip
+    if not expected and statistics:  # the counts the footer's summary would have given
+        counts = statistics[0].channel_message_counts
+        for cid, count in counts.items():
+            if cid not in report.channels and cid in pending:
+                report.channels[cid] = ChannelReport(pending[cid].topic)
+            if cid in report.channels:
+                report.channels[cid].expected = int(count)
+    for cid, count in expected.items():  # a channel of which nothing was saved: named
+        if cid not in report.channels and cid in pending:
+            report.channels[cid] = ChannelReport(pending[cid].topic, expected=count)
     return report
 
 
@@ -327,6 +356,8 @@ def format_report(report: RecoveryReport) -> str:
             else "-"
         )
         lost = "" if c.lost is None else f", lost {c.lost}"
+        if c.extra:  # more than the statistics count: a chunk read twice
+            lost += f", {c.extra} more than the source's statistics count"
         lines.append(f"  {c.topic:<24} saved {c.saved:>7}{lost}  ({span})")
     lines.append(f"  chunks: {report.chunks_saved} saved, {len(report.chunks_lost)} lost")
     for a, b, why in report.chunks_lost:
