@@ -269,3 +269,30 @@ def test_a_file_that_is_no_mcap_is_exit_2_and_a_damaged_mcap_a_problem(tmp_path:
     empty = tmp_path / "take.mcap"
     empty.write_bytes(b"")
     assert main(["doctor", str(empty)]) == 1
+
+
+def test_a_footer_naming_no_summary_or_a_malformed_data_end_is_a_problem(tmp_path: Path) -> None:
+    """The footer's summary start zeroed (every stage then refuses the file as unfinished),
+    or the DataEnd record's length or opcode changed (the data section's CRC then goes
+    unchecked): doctor had called each clean, exit 0."""
+    import struct
+
+    from labanrec.io.integrity import DATA_END_BYTES, FOOTER_BYTES, MAGIC_BYTES
+
+    data = SOURCE.read_bytes()
+    footer_at = len(data) - MAGIC_BYTES - FOOTER_BYTES
+    summary_start = struct.unpack_from("<Q", data, footer_at + 9)[0]
+    data_end = summary_start - DATA_END_BYTES
+    cases = {
+        "no_summary.mcap": (footer_at + 9, b"\0" * 8, "the footer names no summary section"),
+        "length.mcap": (data_end + 1, b"\0" * 8, "no DataEnd record where the data section"),
+        "opcode.mcap": (data_end, b"\x8f", "no DataEnd record where the data section"),
+    }
+    for name, (at, patch, said) in cases.items():
+        damaged = bytearray(data)
+        damaged[at : at + len(patch)] = patch
+        path = tmp_path / name
+        path.write_bytes(bytes(damaged))
+        report = doctor(path)
+        assert not report.clean and any(said in p for p in report.problems), report.problems
+    assert doctor(SOURCE).clean

@@ -28,7 +28,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
 from labanrec.errors import InputError, LabanrecError, NotMcapError, RecordingFormatError
 from labanrec.io import cdr
 from labanrec.io.channel_reader import MAGIC
-from labanrec.io.integrity import section_crcs
+from labanrec.io.integrity import footer_problems, section_crcs
 from labanrec.io.metadata_keys import METADATA_SCHEMAS, metadata_schema
 from labanrec.io.recover import LostChunk, ReadStopped, salvage_records
 from labanrec.io.ros2msg import SCHEMA_DIR
@@ -228,6 +228,7 @@ def _check_section_crcs(report: DoctorReport, path: Path) -> None:
     statistics) is a problem, not a clean file whose stages then read something else."""
     try:
         crcs = section_crcs(path)
+        report.problems.extend(footer_problems(path))
     except OSError as exc:
         report.problems.append(f"cannot read the file to check its CRCs: {exc}")
         return

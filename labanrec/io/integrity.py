@@ -100,6 +100,37 @@ def _spans(path: Path) -> list[tuple[str, int, int, int]]:
     return spans
 
 
+def footer_problems(path: Path) -> list[str]:
+    """What a finished file's footer and DataEnd record say that the readers would not:
+    a footer naming no summary section (or one outside the file), where the stages then
+    refuse the file as unfinished, and no readable DataEnd record where the data section
+    ends, so its CRC cannot be checked (``doctor`` had called both clean)."""
+    size = path.stat().st_size
+    if size < 2 * MAGIC_BYTES + FOOTER_BYTES + DATA_END_BYTES:
+        return []
+    with open(path, "rb") as stream:
+        footer_at = size - MAGIC_BYTES - FOOTER_BYTES
+        stream.seek(footer_at)
+        footer = stream.read(FOOTER_BYTES)
+        if footer[0] != _OP_FOOTER:
+            return []  # not a finished file: the readers say so
+        summary_start = struct.unpack_from("<Q", footer, 9)[0]
+        out: list[str] = []
+        if summary_start == 0:  # (where its DataEnd lies is then unknown)
+            return ["the footer names no summary section: the stages refuse the file as "
+                    "unfinished (labanrec recover writes it with one)"]  # fmt: skip
+        if not MAGIC_BYTES + DATA_END_BYTES <= summary_start <= footer_at:
+            out.append(f"the footer's summary start ({summary_start}) lies outside the file's "
+                       f"{size} bytes (labanrec recover writes it again)")  # fmt: skip
+            return out
+        stream.seek(summary_start - DATA_END_BYTES)
+        opcode, length, _crc = struct.unpack("<BQI", stream.read(DATA_END_BYTES))
+        if opcode != _OP_DATA_END or length != 4:
+            out.append("no DataEnd record where the data section ends: its CRC cannot be "
+                       "checked")  # fmt: skip
+    return out
+
+
 SECTIONS = ("data", "summary")
 
 
