@@ -112,3 +112,21 @@ def test_each_recording_replays_from_home(demo: DemoRun, name: str) -> None:
     assert replayed.window_s == (play["start_s"], play["end_s"])
     assert replayed.segmented_by == "waypoints" and replayed.passed
     assert replayed.label_values() == shipped.annotation(name).label_values()
+
+
+def test_a_demo_interrupted_in_a_take_names_the_take_it_cut_short(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A take interrupted keeps what it recorded under its own name; the demo had said
+    "interrupted" alone, and the short take then read as the expression (annotate: ok)."""
+    from labanrec.cli import demo
+    from labanrec.sim.record import RecordingInterrupted, RecordResult
+
+    def cut_short(config: object) -> RecordResult:
+        raise RecordingInterrupted(RecordResult(tmp_path / "d" / "happy.mcap", 5.0, 23.34, 10,
+                                                False, 1.0))  # fmt: skip
+
+    monkeypatch.setattr(demo, "record", cut_short)
+    assert main(["demo", "-o", str(tmp_path / "d"), "--no-video"]) == 130
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'd' / 'happy.mcap'} holds 5.00 of its 23.34 s, cut short" in err, err

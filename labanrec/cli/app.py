@@ -1139,8 +1139,15 @@ def _run(args: list[str], debug: bool) -> int:
         return exc.exit_code
     except SystemExit as exc:
         return int(exc.code) if isinstance(exc.code, int) else (0 if exc.code is None else 2)
-    except KeyboardInterrupt:
-        click.echo(f"labanrec: interrupted{_what(args)}", err=True)
+    except KeyboardInterrupt as exc:
+        # A take cut short keeps what it recorded under its own name (record's
+        # RecordingInterrupted): said, as record says it (demo had said "interrupted" alone).
+        take = getattr(exc, "result", None)
+        cut = ""
+        if take is not None and hasattr(take, "planned_duration_s"):
+            cut = (f": {take.path} holds {take.duration_s:.2f} of its "
+                   f"{take.planned_duration_s:.2f} s, cut short")  # fmt: skip
+        click.echo(f"labanrec: interrupted{_what(args)}{cut}", err=True)
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader of stdout left (labanrec ... | head): not an error
         with contextlib.suppress(OSError):  # no flush of what is left at exit to fail again
