@@ -74,29 +74,45 @@ class SectionCrc:
         )
 
 
-def _spans(path: Path) -> list[tuple[str, int, int, int]]:
-    """(section, start, end, stored CRC) of each section whose CRC the file stores."""
+def _footer(path: Path) -> tuple[int, int, int, int] | None:
+    """(size, footer offset, summary start, summary CRC) of a finished file's footer, or
+    None (too short, or its footer record missing: the readers say so)."""
     size = path.stat().st_size
     if size < 2 * MAGIC_BYTES + FOOTER_BYTES + DATA_END_BYTES:
-        return []
+        return None
+    footer_at = size - MAGIC_BYTES - FOOTER_BYTES
     with open(path, "rb") as stream:
-        footer_at = size - MAGIC_BYTES - FOOTER_BYTES
         stream.seek(footer_at)
         footer = stream.read(FOOTER_BYTES)
-        if footer[0] != _OP_FOOTER:
-            return []  # not a finished file: the readers say so
-        summary_start, _offsets, summary_crc = struct.unpack_from("<QQI", footer, 9)
-        crc_field = size - MAGIC_BYTES - 4
-        spans = []
-        if summary_start and summary_crc and MAGIC_BYTES <= summary_start <= crc_field:
-            spans.append(("summary", summary_start, crc_field, summary_crc))
-        data_end_at = (summary_start or footer_at) - DATA_END_BYTES
-        if MAGIC_BYTES <= data_end_at <= footer_at - DATA_END_BYTES:
-            stream.seek(data_end_at)
-            record = stream.read(DATA_END_BYTES)
-            opcode, length, data_crc = struct.unpack("<BQI", record)
-            if opcode == _OP_DATA_END and length == 4 and data_crc:
-                spans.append(("data", 0, data_end_at, data_crc))
+    if footer[0] != _OP_FOOTER:
+        return None
+    summary_start, _offsets, summary_crc = struct.unpack_from("<QQI", footer, 9)
+    return size, footer_at, summary_start, summary_crc
+
+
+def _data_end(path: Path, at: int) -> tuple[int, int, int]:
+    """(opcode, length, data section CRC) of the record at ``at``, read as a DataEnd."""
+    with open(path, "rb") as stream:
+        stream.seek(at)
+        opcode, length, crc = struct.unpack("<BQI", stream.read(DATA_END_BYTES))
+    return opcode, length, crc
+
+
+def _spans(path: Path) -> list[tuple[str, int, int, int]]:
+    """(section, start, end, stored CRC) of each section whose CRC the file stores."""
+    found = _footer(path)
+    if found is None:
+        return []
+    size, footer_at, summary_start, summary_crc = found
+    crc_field = size - MAGIC_BYTES - 4
+    spans = []
+    if summary_start and summary_crc and MAGIC_BYTES <= summary_start <= crc_field:
+        spans.append(("summary", summary_start, crc_field, summary_crc))
+    data_end_at = (summary_start or footer_at) - DATA_END_BYTES
+    if MAGIC_BYTES <= data_end_at <= footer_at - DATA_END_BYTES:
+        opcode, length, data_crc = _data_end(path, data_end_at)
+        if opcode == _OP_DATA_END and length == 4 and data_crc:
+            spans.append(("data", 0, data_end_at, data_crc))
     return spans
 
 
@@ -105,30 +121,20 @@ def footer_problems(path: Path) -> list[str]:
     a footer naming no summary section (or one outside the file), where the stages then
     refuse the file as unfinished, and no readable DataEnd record where the data section
     ends, so its CRC cannot be checked (``doctor`` had called both clean)."""
-    size = path.stat().st_size
-    if size < 2 * MAGIC_BYTES + FOOTER_BYTES + DATA_END_BYTES:
+    found = _footer(path)
+    if found is None:
         return []
-    with open(path, "rb") as stream:
-        footer_at = size - MAGIC_BYTES - FOOTER_BYTES
-        stream.seek(footer_at)
-        footer = stream.read(FOOTER_BYTES)
-        if footer[0] != _OP_FOOTER:
-            return []  # not a finished file: the readers say so
-        summary_start = struct.unpack_from("<Q", footer, 9)[0]
-        out: list[str] = []
-        if summary_start == 0:  # (where its DataEnd lies is then unknown)
-            return ["the footer names no summary section: the stages refuse the file as "
-                    "unfinished (labanrec recover writes it with one)"]  # fmt: skip
-        if not MAGIC_BYTES + DATA_END_BYTES <= summary_start <= footer_at:
-            out.append(f"the footer's summary start ({summary_start}) lies outside the file's "
-                       f"{size} bytes (labanrec recover writes it again)")  # fmt: skip
-            return out
-        stream.seek(summary_start - DATA_END_BYTES)
-        opcode, length, _crc = struct.unpack("<BQI", stream.read(DATA_END_BYTES))
-        if opcode != _OP_DATA_END or length != 4:
-            out.append("no DataEnd record where the data section ends: its CRC cannot be "
-                       "checked")  # fmt: skip
-    return out
+    size, footer_at, summary_start, _crc = found
+    if summary_start == 0:  # (where its DataEnd lies is then unknown)
+        return ["the footer names no summary section: the stages refuse the file as "
+                "unfinished (labanrec recover writes it with one)"]  # fmt: skip
+    if not MAGIC_BYTES + DATA_END_BYTES <= summary_start <= footer_at:
+        return [f"the footer's summary start ({summary_start}) lies outside the file's {size} "
+                "bytes (labanrec recover writes it again)"]  # fmt: skip
+    opcode, length, _data_crc = _data_end(path, summary_start - DATA_END_BYTES)
+    if opcode != _OP_DATA_END or length != 4:
+        return ["no DataEnd record where the data section ends: its CRC cannot be checked"]
+    return []
 
 
 SECTIONS = ("data", "summary")
