@@ -296,3 +296,25 @@ def test_a_footer_naming_no_summary_or_a_malformed_data_end_is_a_problem(tmp_pat
         report = doctor(path)
         assert not report.clean and any(said in p for p in report.problems), report.problems
     assert doctor(SOURCE).clean
+
+
+def test_chunks_in_another_order_are_checked_as_the_stages_read_them(tmp_path: Path) -> None:
+    """Two chunks swapped (recover keeps them in file order): doctor says the log time goes
+    backwards in the file, but had also said the stages refuse it, while they read it in
+    log-time order and annotate passed it."""
+    from mcap.reader import make_reader
+
+    from labanrec.io.recover import recover
+
+    data = SOURCE.read_bytes()
+    with open(SOURCE, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    o = sorted(c.chunk_start_offset for c in summary.chunk_indexes)
+    swapped = tmp_path / "swapped.mcap"
+    swapped.write_bytes(data[: o[1]] + data[o[2] : o[3]] + data[o[1] : o[2]] + data[o[3] :])
+    saved = tmp_path / "saved.mcap"
+    recover(swapped, saved)
+    problems = doctor(saved).problems
+    assert any("/joint_states: log time goes backwards" in p for p in problems), problems
+    assert not any("the stages refuse it" in p for p in problems), problems

@@ -214,7 +214,11 @@ def doctor(path: str | Path) -> DoctorReport:
         report.problems.append(f"{scan.topic(cid)}: log time goes backwards {n} times")
     described = _described_arm(report, path, scan.description)
     for cid, payloads in scan.joint_payloads.items():
-        _check_joints(report, scan.channels[cid].topic, payloads, described)
+        # In log-time order, as the stages read them (channel_reader.log_time_order, a
+        # stable sort): chunks in another order had been "refused by the stages", which
+        # read them fine. That the file holds them out of order is said above.
+        in_order = sorted(payloads, key=lambda p: p[0])
+        _check_joints(report, scan.channels[cid].topic, in_order, described)
     _check_metadata(report, scan.metadata)
     _check_section_crcs(report, path)
     if scan.statistics is not None:
