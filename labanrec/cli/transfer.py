@@ -102,10 +102,8 @@ def import_command(
             notes.append(f"the header stamps' clock jumped {len(jumps)} time"
                          f"{'s' if len(jumps) > 1 else ''} (at {at} s), spliced by the log "
                          "time")  # fmt: skip
-        if replaced := record.get("velocities_replaced"):
-            # "at K of N samples ...": taken but there; else none of them taken
-            verb = "" if "derived there" in replaced else " not taken"
-            notes.append(f"the source's velocities{verb}: {replaced}")
+        if replaced := record.get("velocities_replaced"):  # each says what was derived
+            notes.append(f"the source's velocities: {replaced}")
         if record.get("fingers_held"):
             notes.append(f"the held joints held at their default: {record['fingers_held']}")
         if record.get("reordered"):

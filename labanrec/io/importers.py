@@ -401,7 +401,7 @@ def _checked(
             # A driver that does not know its velocities (NaN): derived from the positions,
             # as for a source without them (the import record's ``derived``).
             velocity = None
-            velocities_replaced = "they are not finite"
+            velocities_replaced = "they are not finite: derived from the positions instead"
         else:
             # A few missing (an empty cell): derived there only, the source's kept elsewhere.
             partly = None
