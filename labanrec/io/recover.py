@@ -264,7 +264,7 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
     schemas: dict[int, Any] = dict(summary.schemas) if summary is not None else {}
     written: dict[int, int] = {}
     pending: dict[int, Any] = dict(summary.channels) if summary is not None else {}
-    statistics: list[Any] = []
+    statistics: Statistics | None = None  # the first one read on the way
     with RecordingWriter(output, force=force) as writer, open(source, "rb") as stream:
 
         def channel_id(channel: Any) -> int | None:
@@ -319,16 +319,15 @@ def recover(source: str | Path, output: str | Path, *, force: bool = False) -> R
             elif isinstance(record, Attachment):
                 writer.add_attachment(record.name, record.media_type, bytes(record.data),
                                       record.log_time, record.create_time)  # fmt: skip
-            elif isinstance(record, Statistics):
-                statistics.append(record)
+            elif isinstance(record, Statistics) and statistics is None:
+                statistics = record
         read_to = stream.tell()
         after = stream.seek(0, 2) - read_to if not report.stopped else 0
     if after > len(MAGIC):  # another file appended, unread (it had been said nowhere)
         report.stopped = (f"{after} bytes after the file's footer are not read (another "
                           "recording appended?)")  # fmt: skip
-    if not expected and statistics:  # the counts the footer's summary would have given
-        counts = statistics[0].channel_message_counts
-        for cid, count in counts.items():
+    if not expected and statistics is not None:  # what the footer's summary would have given
+        for cid, count in statistics.channel_message_counts.items():
             if cid not in report.channels and cid in pending:
                 report.channels[cid] = ChannelReport(pending[cid].topic)
             if cid in report.channels:
