@@ -415,8 +415,8 @@ def arm_of_file(
     # Unchecked here: this chooses the arm only, and its caller (view) reads every file
     # through read_recording, which checks the data section's CRC (a second whole pass
     # of each file had been made here).
-    metadata = (None if arm is not None or description is None
-                else mcapfile.read_metadata(path, verify=False))  # fmt: skip
+    # (with --robot too: its limits are held to the recorded arm's, as read_recording does)
+    metadata = None if description is None else mcapfile.read_metadata(path, verify=False)
     resolved = resolve_arm(path, description, arm, topic=topic, channels=channels,
                            metadata=metadata)  # fmt: skip
     return resolved or _arm_by_names(path, topic, channels) or default_arm()
